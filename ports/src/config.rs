@@ -77,6 +77,21 @@ pub struct ModuleArgs {
 }
 
 impl ModuleArgs {
+    /// The arguments of this process (`std::env::args`), with `--domain` defaulting to
+    /// `$IOLITE_DOMAIN`. This is the one place iolite modules read their environment.
+    ///
+    /// # Errors
+    /// As [`ModuleArgs::parse`].
+    pub fn from_env() -> Result<Self, ConfigError> {
+        let mut args = Self::parse(std::env::args().skip(1))?;
+        if args.domain.is_none() {
+            args.domain = std::env::var("IOLITE_DOMAIN")
+                .ok()
+                .filter(|d| !d.is_empty());
+        }
+        Ok(args)
+    }
+
     /// Parses the arguments after the program name.
     ///
     /// # Errors
@@ -224,7 +239,8 @@ impl ResourceFinder {
 
 /// Builds settings from defaults, an optional RON file, and command-line overrides.
 ///
-/// Keys in overrides may be dotted (`camera.fx 240`) to reach nested structs. A value that
+/// Keys in overrides may be dotted (`camera.fx 240`) to reach nested structs; a key given
+/// several times becomes a list. A value that
 /// looks like a number, boolean, list, tuple or quoted string is read as RON; anything else
 /// is taken as a string, so `--port /icub/head` needs no quotes.
 ///
@@ -262,16 +278,29 @@ where
     if overrides.is_empty() && file.is_none() {
         return Ok(T::default());
     }
-    for (key, raw) in overrides {
-        set_path(&mut value, key, override_value(raw)).map_err(|message| {
-            ConfigError::Override {
-                key: key.clone(),
-                value: raw.clone(),
-                message,
-            }
+    for (i, (key, raw)) in overrides.iter().enumerate() {
+        // A key given several times (`--port /a --port /b`) becomes a list.
+        let same: Vec<&String> = overrides
+            .iter()
+            .filter(|(k, _)| k == key)
+            .map(|(_, v)| v)
+            .collect();
+        if same.len() > 1 && overrides.iter().position(|(k, _)| k == key) != Some(i) {
+            continue;
+        }
+        let v = if same.len() > 1 {
+            Value::Seq(same.iter().map(|v| override_value(v)).collect())
+        } else {
+            override_value(raw)
+        };
+        set_path(&mut value, key, v).map_err(|message| ConfigError::Override {
+            key: key.clone(),
+            value: raw.clone(),
+            message,
         })?;
     }
-    let merged: Result<T, _> = value.into_rust();
+    let text = struct_text(&value).map_err(|e| ConfigError::Args(e.to_string()))?;
+    let merged: Result<T, _> = ron_options().from_str(&text);
     merged.map_err(|e| match overrides.last() {
         Some((key, raw)) => ConfigError::Override {
             key: key.clone(),
@@ -295,8 +324,8 @@ fn parse_file<T: DeserializeOwned>(text: &str, path: &Path) -> Result<Value, Con
         column: e.span.start.col,
         message: e.code.to_string(),
     };
-    ron::from_str::<T>(text).map_err(positioned)?;
-    let value: Value = ron::from_str(text).map_err(positioned)?;
+    ron_options().from_str::<T>(text).map_err(positioned)?;
+    let value: Value = ron_options().from_str(text).map_err(positioned)?;
     match value {
         Value::Map(_) => Ok(value),
         _ => Err(ConfigError::Syntax {
@@ -306,6 +335,33 @@ fn parse_file<T: DeserializeOwned>(text: &str, path: &Path) -> Result<Value, Con
             message: "expected a struct of settings, `(key: value, ...)`".into(),
         }),
     }
+}
+
+/// Writes a merged value back as RON, maps with word keys as structs `(key: value)`.
+fn struct_text(value: &Value) -> Result<String, ron::Error> {
+    Ok(match value {
+        Value::Map(map) if map.keys().all(|k| matches!(k, Value::String(_))) => {
+            let mut fields = Vec::new();
+            for (k, v) in map.iter() {
+                let Value::String(k) = k else {
+                    unreachable!("checked above")
+                };
+                fields.push(format!("{k}: {}", struct_text(v)?));
+            }
+            format!("({})", fields.join(", "))
+        }
+        Value::Seq(items) => {
+            let items: Result<Vec<String>, _> = items.iter().map(struct_text).collect();
+            format!("[{}]", items?.join(", "))
+        }
+        Value::Option(Some(inner)) => format!("Some({})", struct_text(inner)?),
+        other => ron::to_string(other)?,
+    })
+}
+
+/// RON as iolite reads it: optional settings are written without `Some(..)`.
+fn ron_options() -> ron::Options {
+    ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
 }
 
 fn override_value(raw: &str) -> Value {
@@ -362,6 +418,7 @@ mod tests {
         port: String,
         camera: Camera,
         list: Vec<i32>,
+        dir: Option<String>,
     }
 
     impl Default for Settings {
@@ -372,6 +429,7 @@ mod tests {
                 port: "/icub/head/state:o".into(),
                 camera: Camera::default(),
                 list: vec![1],
+                dir: None,
             }
         }
     }
@@ -385,16 +443,22 @@ mod tests {
     #[test]
     fn defaults_then_file_then_flags() {
         let dir = tempfile::tempdir().unwrap();
-        let file = write(dir.path(), "p.ron", "(speed: 3.0, camera: (fx: 200.0))");
+        let file = write(
+            dir.path(),
+            "p.ron",
+            "(speed: 3.0, camera: (fx: 200.0), dir: \"/d\")",
+        );
         let s: Settings = load_settings(Some(&file), &[]).unwrap();
         assert_eq!(s.speed, 3.0);
         assert_eq!(s.camera.fx, 200.0);
         assert_eq!(s.port, "/icub/head/state:o");
+        assert_eq!(s.dir.as_deref(), Some("/d"));
         let flags = vec![
             ("speed".to_owned(), "0.5".to_owned()),
             ("camera.name".to_owned(), "left".to_owned()),
             ("looping".to_owned(), "true".to_owned()),
             ("list".to_owned(), "[4, 5]".to_owned()),
+            ("dir".to_owned(), "/e".to_owned()),
         ];
         let s: Settings = load_settings(Some(&file), &flags).unwrap();
         assert_eq!(s.speed, 0.5);
@@ -407,6 +471,7 @@ mod tests {
         );
         assert!(s.looping);
         assert_eq!(s.list, vec![4, 5]);
+        assert_eq!(s.dir.as_deref(), Some("/e"));
     }
 
     #[test]

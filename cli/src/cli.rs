@@ -1,0 +1,108 @@
+//! The command line of `iolite`.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+/// iolite: the iCub IOL grasping pipeline as zero-copy shared-memory modules.
+#[derive(Debug, Parser)]
+#[command(name = "iolite", version, about, long_about = None)]
+pub struct Cli {
+    /// Join an isolated set of ports (default: $IOLITE_DOMAIN, else the shared default one).
+    #[arg(long, global = true, env = "IOLITE_DOMAIN")]
+    pub domain: Option<String>,
+    /// The command.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The verbs.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Inspect and talk to ports, as the `yarp` companion does.
+    #[command(subcommand)]
+    Port(PortCommand),
+    /// Start the modules an application file lists, watch them, stop them on Ctrl-C.
+    Run(RunArgs),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+/// `iolite port ...`
+#[derive(Debug, Subcommand)]
+pub enum PortCommand {
+    /// List the open ports with their message kind (`yarp name list`).
+    List,
+    /// Print every message arriving on a port (`yarp read`).
+    Read {
+        /// The port.
+        name: String,
+        /// Print the envelope (sequence number and stamp) before each message.
+        #[arg(long)]
+        envelope: bool,
+        /// Stop after this many messages.
+        #[arg(long)]
+        count: Option<u64>,
+    },
+    /// Send each line typed on standard input as a Bottle (`yarp write`); a port that does
+    /// not exist yet is created as a Bottle port. Joint-state ports take lines of numbers.
+    Write {
+        /// The port.
+        name: String,
+    },
+    /// Send commands to an RPC port and print the replies (`yarp rpc`): interactive without
+    /// a command, one-shot with it.
+    Rpc {
+        /// The RPC port.
+        name: String,
+        /// A command to send once (words of one Bottle), e.g. `getStatus`.
+        command: Vec<String>,
+        /// Seconds to wait for each reply.
+        #[arg(long, default_value_t = 5.0)]
+        timeout: f64,
+    },
+    /// Measure the message rate of a port (`yarp` / `iox2 service hz`).
+    Hz {
+        /// The port.
+        name: String,
+        /// Seconds to measure.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+    },
+}
+
+/// `iolite run APP.ron`
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The application file (RON).
+    pub app: PathBuf,
+    /// Seconds to wait for the modules' ports to appear.
+    #[arg(long, default_value_t = 20.0)]
+    pub startup_timeout: f64,
+    /// Stop after this many seconds (0 = until Ctrl-C).
+    #[arg(long, default_value_t = 0.0)]
+    pub duration: f64,
+}
+
+/// `iolite bench ...`
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Latency and throughput of stereo frames between two processes: iolite ports, raw
+    /// iceoryx2 and a TCP loopback copy, event-driven and polling.
+    Ports(BenchPortsArgs),
+}
+
+/// `iolite bench ports`
+#[derive(Debug, Args)]
+pub struct BenchPortsArgs {
+    /// Frames per latency measurement.
+    #[arg(long, default_value_t = 1000)]
+    pub frames: usize,
+    /// Send rate for the latency runs, in frames per second.
+    #[arg(long, default_value_t = 200.0)]
+    pub rate: f64,
+    /// Internal: the role of a child process (sender side), set by the benchmark itself.
+    #[arg(long, hide = true)]
+    pub role: Option<String>,
+}

@@ -1,0 +1,19 @@
+//! One file per verb; [`run`] dispatches.
+
+pub mod bench_ports;
+mod port;
+mod run_app;
+
+use std::process::ExitCode;
+
+use crate::cli::{BenchCommand, Cli, Command};
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    let domain = cli.domain.as_deref();
+    match cli.command {
+        Command::Port(cmd) => port::run(domain, cmd),
+        Command::Run(args) => run_app::run(domain, &args),
+        Command::Bench(BenchCommand::Ports(args)) => bench_ports::run(domain, &args),
+    }
+}

@@ -1,0 +1,367 @@
+//! The `data-recorder` module: iolite ports written to a yarpdataplayer folder.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use iolite_ports::{
+    Blobs, Bottle, BottleText, Context, Flow, Image, Joints, Message, MessageKind, Module,
+    ModuleError, PixelFormat, PortRole, Received, Reply, Subscriber, Value, Vocab,
+};
+use iolite_recording::{Frame, ImageFileFormat, PartKind, PartWriter, RecordingWriter};
+use serde::{Deserialize, Deserializer, Serialize};
+
+/// The recorder's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecorderSettings {
+    /// The folder to create; it must not exist (nothing recorded is ever overwritten).
+    pub dir: Option<PathBuf>,
+    /// The ports to record: `--port /a` (repeat the key or give a list `["/a", "/b"]`).
+    #[serde(deserialize_with = "one_or_many", alias = "port")]
+    pub ports: Vec<String>,
+    /// Image file format: `ppm` (colour PPM / mono PGM, as yarpdatadumper) or `png`.
+    pub image_format: String,
+}
+
+impl Default for RecorderSettings {
+    fn default() -> Self {
+        Self {
+            dir: None,
+            ports: Vec::new(),
+            image_format: "ppm".into(),
+        }
+    }
+}
+
+fn one_or_many<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<String>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(String),
+        Many(Vec<String>),
+    }
+    Ok(match OneOrMany::deserialize(d)? {
+        OneOrMany::One(s) => vec![s],
+        OneOrMany::Many(v) => v,
+    })
+}
+
+/// Errors of the recorder.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecorderError {
+    /// A setting is missing or wrong.
+    #[error("invalid setting: {0}")]
+    Setting(String),
+    /// Writing the recording failed.
+    #[error(transparent)]
+    Write(#[from] iolite_recording::WriteError),
+    /// A port failed.
+    #[error(transparent)]
+    Port(#[from] iolite_ports::PortError),
+    /// The port carries data the folder format cannot hold.
+    #[error("port {port}: {kind} messages cannot be recorded")]
+    Unsupported {
+        /// The port.
+        port: String,
+        /// Its message kind.
+        kind: &'static str,
+    },
+}
+
+/// A reader of one recorded port, whatever its kind.
+enum Input {
+    Image(Subscriber<Image>),
+    Joints(Subscriber<Joints>),
+    Bottle(Subscriber<BottleText>),
+    Blobs(Subscriber<Blobs>),
+}
+
+/// One port being recorded.
+struct Track {
+    port: String,
+    part: String,
+    open: Option<(Input, PartWriter)>,
+    last_seq: Option<u64>,
+    dropped: u64,
+}
+
+/// The recorder module.
+pub struct RecorderModule {
+    writer: RecordingWriter,
+    image_format: ImageFileFormat,
+    tracks: Vec<Track>,
+}
+
+/// The part (sub-folder) name of a port: `/icub/camcalib/left/out` → `icub_camcalib_left_out`.
+pub fn part_name(port: &str) -> String {
+    port.trim_start_matches('/')
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// Queue depth of the recorder's readers: deep, so a slow disk does not drop frames.
+const DEPTH: usize = 16;
+
+impl RecorderModule {
+    fn try_open(&mut self, ctx: &Context, i: usize) -> Result<(), RecorderError> {
+        let track = &self.tracks[i];
+        let Some(info) = ctx.domain().find_port(&track.port)? else {
+            return Ok(());
+        };
+        let port = track.port.as_str();
+        let (input, kind) = match info.role {
+            PortRole::Stream(MessageKind::Image) => (
+                Input::Image(ctx.subscriber::<Image>(port)?.depth(DEPTH).create()?),
+                PartKind::Image {
+                    format: self.image_format,
+                },
+            ),
+            PortRole::Stream(MessageKind::Joints) => (
+                Input::Joints(ctx.subscriber::<Joints>(port)?.depth(DEPTH).create()?),
+                PartKind::Bottle,
+            ),
+            PortRole::Stream(MessageKind::Bottle) => (
+                Input::Bottle(ctx.subscriber::<BottleText>(port)?.depth(DEPTH).create()?),
+                PartKind::Bottle,
+            ),
+            PortRole::Stream(MessageKind::Blobs) => (
+                Input::Blobs(ctx.subscriber::<Blobs>(port)?.depth(DEPTH).create()?),
+                PartKind::Bottle,
+            ),
+            PortRole::Stream(k) => {
+                return Err(RecorderError::Unsupported {
+                    port: port.into(),
+                    kind: k.name(),
+                });
+            }
+            PortRole::Rpc => {
+                return Err(RecorderError::Unsupported {
+                    port: port.into(),
+                    kind: "rpc",
+                });
+            }
+            PortRole::ForeignStream(_) => {
+                return Err(RecorderError::Unsupported {
+                    port: port.into(),
+                    kind: "foreign",
+                });
+            }
+        };
+        let writer = self.writer.create_part(&track.part, port, kind)?;
+        log::info!("recording {port} into {}", writer.dir().display());
+        self.tracks[i].open = Some((input, writer));
+        Ok(())
+    }
+
+    /// Writes every queued message of every open track; returns how many were written.
+    fn drain(&mut self) -> Result<usize, RecorderError> {
+        let mut written = 0;
+        for track in &mut self.tracks {
+            written += drain_track(track)?;
+        }
+        Ok(written)
+    }
+}
+
+fn drain_track(track: &mut Track) -> Result<usize, RecorderError> {
+    let Some((input, writer)) = track.open.as_mut() else {
+        return Ok(0);
+    };
+    let mut n = 0;
+    loop {
+        let seq = match input {
+            Input::Image(s) => write_one(s, writer, |m, w, seq, t| {
+                let frame = to_frame(m).map_err(|e| RecorderError::Setting(e))?;
+                Ok(w.write_image(seq, t, &frame)?)
+            })?,
+            Input::Joints(s) => write_one(s, writer, |m, w, seq, t| {
+                let b: Bottle = m.payload().iter().map(|v| Value::Float(*v)).collect();
+                Ok(w.write_bottle(seq, t, &b.to_string())?)
+            })?,
+            Input::Bottle(s) => write_one(s, writer, |m, w, seq, t| {
+                let text = String::from_utf8_lossy(m.payload());
+                Ok(w.write_bottle(seq, t, text.trim())?)
+            })?,
+            Input::Blobs(s) => write_one(s, writer, |m, w, seq, t| {
+                let mut b = Bottle::new();
+                if m.payload().is_empty() {
+                    b.push(Value::Vocab(Vocab::new_const("empt")));
+                }
+                for blob in m.payload() {
+                    b.push(
+                        Bottle::new()
+                            .with(blob.tlx)
+                            .with(blob.tly)
+                            .with(blob.brx)
+                            .with(blob.bry),
+                    );
+                }
+                Ok(w.write_bottle(seq, t, &b.to_string())?)
+            })?,
+        };
+        let Some(seq) = seq else { break };
+        if let Some(last) = track.last_seq
+            && seq > last + 1
+        {
+            track.dropped += seq - last - 1;
+            log::warn!(
+                "{}: {} message(s) lost before seq {seq}",
+                track.port,
+                seq - last - 1
+            );
+        }
+        track.last_seq = Some(seq);
+        n += 1;
+    }
+    Ok(n)
+}
+
+type WriteFn<M> = fn(&Received<M>, &mut PartWriter, i64, f64) -> Result<(), RecorderError>;
+
+/// Writes the next queued message, if any, and returns its sequence number.
+fn write_one<M: Message>(
+    sub: &Subscriber<M>,
+    writer: &mut PartWriter,
+    write: WriteFn<M>,
+) -> Result<Option<u64>, RecorderError> {
+    let Some(m) = sub.try_receive()? else {
+        return Ok(None);
+    };
+    let env = m.envelope();
+    write(&m, writer, env.seq as i64, env.stamp)?;
+    Ok(Some(env.seq))
+}
+
+fn to_frame(m: &Received<Image>) -> Result<Frame, String> {
+    let info = m.header().info();
+    if !info.is_consistent(m.payload().len()) {
+        return Err(format!("inconsistent image header {info:?}"));
+    }
+    let format = match info.pixel_format() {
+        Some(PixelFormat::Rgb8) => iolite_recording::PixelFormat::Rgb8,
+        Some(PixelFormat::Mono8) => iolite_recording::PixelFormat::Mono8,
+        _ => return Err("float images cannot be stored as ppm/png".into()),
+    };
+    let row = info.width as usize * format.channels();
+    let data: Vec<u8> = m
+        .payload()
+        .chunks(info.row_bytes as usize)
+        .take(info.height as usize)
+        .flat_map(|r| &r[..row])
+        .copied()
+        .collect();
+    Frame::new(info.width, info.height, format, data).map_err(|e| e.to_string())
+}
+
+impl Module for RecorderModule {
+    type Settings = RecorderSettings;
+    const DEFAULT_NAME: &'static str = "/yarpdatadumper";
+
+    fn configure(_ctx: &Context, settings: RecorderSettings) -> Result<Self, ModuleError> {
+        let dir = settings
+            .dir
+            .ok_or_else(|| RecorderError::Setting("--dir FOLDER is required".into()))?;
+        if settings.ports.is_empty() {
+            return Err(RecorderError::Setting("no --port to record".into()).into());
+        }
+        let image_format = match settings.image_format.as_str() {
+            "ppm" => ImageFileFormat::Ppm,
+            "png" => ImageFileFormat::Png,
+            other => {
+                return Err(RecorderError::Setting(format!(
+                    "image_format {other:?}: use ppm or png"
+                ))
+                .into());
+            }
+        };
+        let mut tracks: Vec<Track> = Vec::new();
+        for port in &settings.ports {
+            iolite_ports::PortName::new(port)?;
+            let part = part_name(port);
+            if tracks.iter().any(|t| t.part == part) {
+                return Err(RecorderError::Setting(format!("port {port} is listed twice")).into());
+            }
+            tracks.push(Track {
+                port: port.clone(),
+                part,
+                open: None,
+                last_seq: None,
+                dropped: 0,
+            });
+        }
+        let writer = RecordingWriter::create(&dir)?;
+        Ok(Self {
+            writer,
+            image_format,
+            tracks,
+        })
+    }
+
+    fn period(&self) -> Option<Duration> {
+        Some(Duration::from_millis(5))
+    }
+
+    fn update(&mut self, ctx: &Context) -> Result<Flow, ModuleError> {
+        for i in 0..self.tracks.len() {
+            if self.tracks[i].open.is_none() {
+                self.try_open(ctx, i)?;
+            }
+        }
+        self.drain()?;
+        Ok(Flow::Continue)
+    }
+
+    fn respond(&mut self, _ctx: &Context, command: &Bottle) -> Reply {
+        match command.command().as_deref() {
+            Some("status") => {
+                let mut b = Bottle::new();
+                for t in &self.tracks {
+                    let written = t.open.as_ref().map_or(0, |(_, w)| w.messages_written());
+                    let state = if t.open.is_some() {
+                        "recording"
+                    } else {
+                        "waiting"
+                    };
+                    b.push(
+                        Bottle::new()
+                            .with(t.port.as_str())
+                            .with(state)
+                            .with(written as i64)
+                            .with(t.dropped as i64),
+                    );
+                }
+                Reply::Send(b)
+            }
+            _ => Reply::Unknown,
+        }
+    }
+
+    fn help(&self) -> Vec<String> {
+        vec!["status".into()]
+    }
+
+    fn close(&mut self, _ctx: &Context) -> Result<(), ModuleError> {
+        // Take what is still queued, then close every part.
+        self.drain()?;
+        for track in &mut self.tracks {
+            if let Some((_, writer)) = track.open.take() {
+                log::info!(
+                    "{}: {} messages recorded, {} lost",
+                    track.port,
+                    writer.messages_written(),
+                    track.dropped
+                );
+                writer.finish()?;
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,248 @@
+//! Issue 2: record -> play -> record gives back identical payloads; stereo pairing by stamp.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use iolite_ports::{Bottle, Domain, PortName, Stereo, SubscriberBuilder, Value};
+use iolite_recording::{Frame, ImageFileFormat, PartKind, PixelFormat, Recording, RecordingWriter};
+
+use crate::util::{Proc, domain, eventually, rpc, wait_for_port};
+
+const W: u32 = 32;
+const H: u32 = 24;
+const WATCHDOG: Duration = Duration::from_secs(20);
+
+/// The recorded ports of [`write_session`].
+pub const PORTS: [&str; 5] = [
+    "/icub/camcalib/left/out",
+    "/icub/camcalib/right/out",
+    "/icub/head/state:o",
+    "/icub/torso/state:o",
+    "/t/notes:o",
+];
+
+fn frame(i: usize, eye: u8) -> Frame {
+    let data = (0..(W * H * 3) as usize)
+        .map(|k| ((k * 7 + i * 13 + eye as usize * 101) % 251) as u8)
+        .collect();
+    Frame::new(W, H, PixelFormat::Rgb8, data).unwrap()
+}
+
+fn numbers(values: &[f64]) -> String {
+    values
+        .iter()
+        .map(|v| Value::Float(*v))
+        .collect::<Bottle>()
+        .to_string()
+}
+
+/// Head encoders of frame `i` (degrees).
+pub fn head(i: usize) -> [f64; 6] {
+    [-20.0 + i as f64, 0.5, 1.25, -5.0, 2.0 + 0.1 * i as f64, 5.0]
+}
+
+/// A 30 Hz session of `n` frames: both eyes, head and torso encoders and a text part, with
+/// the right eye 2 ms after the left and encoders read 1 ms before the images.
+pub fn write_session(dir: &Path, n: usize) -> PathBuf {
+    let root = dir.join("session");
+    let w = RecordingWriter::create(&root).unwrap();
+    let ppm = PartKind::Image {
+        format: ImageFileFormat::Ppm,
+    };
+    let mut left = w.create_part("left", PORTS[0], ppm).unwrap();
+    let mut right = w.create_part("right", PORTS[1], ppm).unwrap();
+    let mut headp = w.create_part("head", PORTS[2], PartKind::Bottle).unwrap();
+    let mut torso = w.create_part("torso", PORTS[3], PartKind::Bottle).unwrap();
+    let mut notes = w.create_part("notes", PORTS[4], PartKind::Bottle).unwrap();
+    for i in 0..n {
+        let t = 1_700_000_000.0 + i as f64 / 30.0;
+        left.write_image(i as i64, t + 0.001, &frame(i, 0)).unwrap();
+        right
+            .write_image(i as i64, t + 0.003, &frame(i, 1))
+            .unwrap();
+        headp.write_bottle(i as i64, t, &numbers(&head(i))).unwrap();
+        torso
+            .write_bottle(i as i64, t, &numbers(&[0.0, 1.0, 2.0 * i as f64]))
+            .unwrap();
+        notes
+            .write_bottle(i as i64, t, &format!("note {i} (\"two words\" 1.5) [ok]"))
+            .unwrap();
+    }
+    for p in [left, right, headp, torso, notes] {
+        p.finish().unwrap();
+    }
+    root
+}
+
+/// Plays `src` with data-player while data-recorder records every port into `dst`.
+fn replay_and_record(d: &str, src: &Path, dst: &Path, n: usize) {
+    let tag = dst.file_name().unwrap().to_str().unwrap();
+    let (player_name, recorder_name) = (format!("/play{tag}"), format!("/rec{tag}"));
+    let mut args = vec!["--name", &recorder_name, "--dir", dst.to_str().unwrap()];
+    for p in PORTS {
+        args.extend_from_slice(&["--port", p]);
+    }
+    let mut recorder = Proc::start("data-recorder", d, &args);
+    let src_text = src.to_str().unwrap();
+    let _player = Proc::start(
+        "data-player",
+        d,
+        &[
+            "--name",
+            &player_name,
+            "--dir",
+            src_text,
+            "--autoplay",
+            "false",
+            "--speed",
+            "2",
+        ],
+    );
+    let (player_rpc, recorder_rpc) = (
+        format!("{player_name}/rpc:i"),
+        format!("{recorder_name}/rpc"),
+    );
+    wait_for_port(d, &player_rpc, WATCHDOG);
+    wait_for_port(d, &recorder_rpc, WATCHDOG);
+    eventually("the recorder to connect to every port", WATCHDOG, || {
+        rpc(d, &recorder_rpc, &["status"])
+            .matches("recording")
+            .count()
+            == PORTS.len()
+    });
+    // The recorder's readers connect on their first receive; give them one tick.
+    std::thread::sleep(Duration::from_millis(100));
+    assert_eq!(rpc(d, &player_rpc, &["play"]), "[ok]");
+    eventually("the playback to end", WATCHDOG, || {
+        rpc(d, &player_rpc, &["getStatus"]) == "stopped"
+    });
+    let expected = format!("recording {n} 0");
+    let mut last = String::new();
+    let all = |last: &mut String| {
+        *last = rpc(d, &recorder_rpc, &["status"]);
+        last.matches(&expected).count() == PORTS.len()
+    };
+    let start = std::time::Instant::now();
+    while !all(&mut last) {
+        assert!(
+            start.elapsed() < WATCHDOG,
+            "not every message was recorded: {last}"
+        );
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    let status = recorder.terminate(WATCHDOG).expect("the recorder stops");
+    assert!(status.success(), "recorder exit: {status}");
+}
+
+/// Asserts that two recordings hold the same messages on the same ports.
+fn assert_same(a: &Path, b: &Path) {
+    let (a, b) = (Recording::open(a).unwrap(), Recording::open(b).unwrap());
+    assert_eq!(a.parts.len(), b.parts.len());
+    for pa in &a.parts {
+        let port = pa.port().unwrap();
+        let pb = b
+            .find_by_port(port)
+            .unwrap_or_else(|| panic!("{port} was not recorded"));
+        assert_eq!(pa.kind(), pb.kind(), "{port}");
+        assert_eq!(pa.len(), pb.len(), "{port}");
+        for (i, (ea, eb)) in pa.entries.iter().zip(&pb.entries).enumerate() {
+            assert_eq!(ea.seq, eb.seq, "{port} #{i}");
+            assert_eq!(
+                format!("{:.6}", ea.stamp),
+                format!("{:.6}", eb.stamp),
+                "{port} #{i}"
+            );
+            match ea.bottle() {
+                Some(text) => assert_eq!(Some(text), eb.bottle(), "{port} #{i}"),
+                None => assert_eq!(
+                    pa.load_image(i).unwrap(),
+                    pb.load_image(i).unwrap(),
+                    "{port} #{i}"
+                ),
+            }
+        }
+    }
+}
+
+#[test]
+fn record_play_record_round_trip_is_identical() {
+    let d = domain("roundtrip");
+    let tmp = tempfile::tempdir().unwrap();
+    let n = 8;
+    let original = write_session(tmp.path(), n);
+    let first = tmp.path().join("first");
+    replay_and_record(&d, &original, &first, n);
+    assert_same(&original, &first);
+    let second = tmp.path().join("second");
+    replay_and_record(&d, &first, &second, n);
+    assert_same(&first, &second);
+}
+
+#[test]
+fn the_recorder_never_overwrites_a_folder() {
+    let d = domain("nooverwrite");
+    let tmp = tempfile::tempdir().unwrap();
+    let existing = write_session(tmp.path(), 1);
+    let before = std::fs::read(existing.join("left/data.log")).unwrap();
+    let out = std::process::Command::new(crate::util::bin("data-recorder"))
+        .args(["--dir", existing.to_str().unwrap(), "--port", "/a:o"])
+        .env("IOLITE_DOMAIN", &d)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("exists"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        std::fs::read(existing.join("left/data.log")).unwrap(),
+        before
+    );
+}
+
+#[test]
+fn player_pairs_eyes_and_encoders_into_stereo_frames() {
+    let d = domain("stereo");
+    let tmp = tempfile::tempdir().unwrap();
+    let session = write_session(tmp.path(), 4);
+    let _player = Proc::start(
+        "data-player",
+        &d,
+        &[
+            "--name",
+            "/ps",
+            "--dir",
+            session.to_str().unwrap(),
+            "--autoplay",
+            "false",
+        ],
+    );
+    wait_for_port(&d, "/ps/rpc:i", WATCHDOG);
+    let domain = Domain::named(&d).unwrap();
+    let node = domain.node("stereo-test").unwrap();
+    let reader = SubscriberBuilder::<Stereo>::new(&node, PortName::new("/ps/stereo:o").unwrap())
+        .depth(4)
+        .create()
+        .unwrap();
+    // Step until a frame arrives (the first send may precede the connection).
+    let mut got = None;
+    for _ in 0..4 {
+        assert_eq!(rpc(&d, "/ps/rpc:i", &["step"]), "[ok]");
+        if let Some(m) = reader.receive(Some(Duration::from_secs(1))).unwrap() {
+            got = Some((m.envelope(), *m.header(), m.payload().to_vec()));
+            break;
+        }
+    }
+    let (env, h, payload) = got.expect("a stereo frame");
+    let i = env.seq as usize;
+    let t = 1_700_000_000.0 + i as f64 / 30.0;
+    assert!((h.left.stamp - (t + 0.001)).abs() < 1e-6);
+    assert!((h.right.stamp - (t + 0.003)).abs() < 1e-6);
+    assert_eq!(h.head, head(i), "the encoders read just before the image");
+    assert_eq!(h.torso, [0.0, 1.0, 2.0 * i as f64]);
+    assert!((h.head_stamp - t).abs() < 1e-6);
+    let (l, r) = payload.split_at(h.left.byte_len());
+    assert_eq!(l, frame(i, 0).data.as_slice());
+    assert_eq!(r, frame(i, 1).data.as_slice());
+}

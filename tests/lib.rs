@@ -1,0 +1,8 @@
+//! System tests: real module binaries talking over shared memory, each test in its own
+//! domain so they run in parallel and leave nothing behind.
+
+mod util;
+
+mod issue_2_ports;
+mod issue_2_recording;
+mod issue_2_rpc;

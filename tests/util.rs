@@ -1,0 +1,187 @@
+//! Helpers for the system tests: real binaries, one isolated domain per test, no leftovers.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::PathBuf;
+use std::process::{Child, ChildStdin, Command, Output, Stdio};
+use std::sync::mpsc::{Receiver, channel};
+use std::time::{Duration, Instant};
+
+use iolite_ports::Domain;
+
+/// A binary of the workspace, built beside the test executable.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test knows its own path");
+    let dir = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .expect("target/<profile>/deps/..");
+    let path = dir.join(name);
+    assert!(
+        path.is_file(),
+        "{} is missing: the system tests run the real binaries; build them with \
+         `cargo build --release --workspace` (cargo test --workspace builds them too)",
+        path.display()
+    );
+    path
+}
+
+/// A fresh domain name for one test, so tests run in parallel without sharing ports.
+pub fn domain(tag: &str) -> String {
+    let name = format!("t{}{}", std::process::id(), tag);
+    name.chars().take(iolite_ports::MAX_DOMAIN_LEN).collect()
+}
+
+/// A child process that is stopped (SIGTERM, then SIGKILL) when dropped.
+pub struct Proc {
+    child: Option<Child>,
+    /// Lines the child printed on stdout, as they come.
+    pub lines: Option<Receiver<String>>,
+    /// The child's stdin, when piped.
+    pub stdin: Option<ChildStdin>,
+}
+
+impl Proc {
+    /// Starts `bin(name)` with `args` in `domain`, stdout captured line by line.
+    pub fn start(name: &str, domain: &str, args: &[&str]) -> Self {
+        let mut child = Command::new(bin(name))
+            .args(args)
+            .env("IOLITE_DOMAIN", domain)
+            .env("RUST_LOG", "info")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+        let stdout = child.stdout.take().expect("stdout is piped");
+        let (tx, rx) = channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let stdin = child.stdin.take();
+        Self {
+            child: Some(child),
+            lines: Some(rx),
+            stdin,
+        }
+    }
+
+    /// Writes one line to the child's stdin.
+    pub fn send_line(&mut self, line: &str) {
+        let stdin = self.stdin.as_mut().expect("stdin is piped");
+        writeln!(stdin, "{line}").expect("the child reads its stdin");
+        stdin.flush().expect("flush stdin");
+    }
+
+    /// The next stdout line, waiting at most `timeout`.
+    pub fn next_line(&self, timeout: Duration) -> Option<String> {
+        self.lines.as_ref()?.recv_timeout(timeout).ok()
+    }
+
+    /// Kills the child with SIGKILL, as a crash would.
+    pub fn kill9(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+
+    /// Sends SIGTERM and waits for the exit status (SIGKILL after `grace`).
+    pub fn terminate(&mut self, grace: Duration) -> Option<std::process::ExitStatus> {
+        let mut c = self.child.take()?;
+        // SAFETY: kill(2) on the pid of our own child, which has not been waited for yet.
+        unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+        let start = Instant::now();
+        loop {
+            if let Ok(Some(status)) = c.try_wait() {
+                return Some(status);
+            }
+            if start.elapsed() > grace {
+                let _ = c.kill();
+                return c.wait().ok();
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// Waits for the child to exit by itself.
+    pub fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let start = Instant::now();
+        let c = self.child.as_mut()?;
+        loop {
+            if let Ok(Some(status)) = c.try_wait() {
+                self.child = None;
+                return Some(status);
+            }
+            if start.elapsed() > timeout {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.terminate(Duration::from_secs(3));
+    }
+}
+
+/// Runs `iolite` to completion in `domain` (a watchdog kills it after 20 s).
+pub fn iolite(domain: &str, args: &[&str]) -> Output {
+    let mut child = Command::new(bin("iolite"))
+        .args(args)
+        .env("IOLITE_DOMAIN", domain)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start iolite");
+    let start = Instant::now();
+    while child.try_wait().ok().flatten().is_none() {
+        if start.elapsed() > Duration::from_secs(20) {
+            let _ = child.kill();
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.wait_with_output().expect("collect iolite output")
+}
+
+/// `iolite port rpc NAME WORDS...` and its reply text.
+pub fn rpc(domain: &str, port: &str, words: &[&str]) -> String {
+    let mut args = vec!["port", "rpc", port];
+    args.extend_from_slice(words);
+    let out = iolite(domain, &args);
+    assert!(
+        out.status.success(),
+        "rpc {words:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).trim().to_owned()
+}
+
+/// Waits until `port` exists in `domain`; panics after `timeout` (a watchdog, not a timing
+/// assertion).
+pub fn wait_for_port(domain: &str, port: &str, timeout: Duration) {
+    let d = Domain::named(domain).expect("valid test domain");
+    let start = Instant::now();
+    while d.find_port(port).expect("list ports").is_none() {
+        assert!(
+            start.elapsed() < timeout,
+            "port {port} did not appear within {timeout:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Polls `f` until it returns true; panics after `timeout` with `what`.
+pub fn eventually(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !f() {
+        assert!(start.elapsed() < timeout, "timed out waiting for: {what}");
+        std::thread::sleep(Duration::from_millis(25));
+    }
+}
