@@ -85,7 +85,7 @@ fn bad_port_names_are_refused_with_the_reason() {
     }
     let out = std::process::Command::new(crate::util::bin("data-player"))
         .args(["--name", "player"])
-        .env("IOLITE_DOMAIN", &d)
+        .env("IOLITE_DOMAIN", &*d)
         .output()
         .unwrap();
     assert!(!out.status.success());

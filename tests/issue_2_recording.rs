@@ -186,7 +186,7 @@ fn the_recorder_never_overwrites_a_folder() {
     let before = std::fs::read(existing.join("left/data.log")).unwrap();
     let out = std::process::Command::new(crate::util::bin("data-recorder"))
         .args(["--dir", existing.to_str().unwrap(), "--port", "/a:o"])
-        .env("IOLITE_DOMAIN", &d)
+        .env("IOLITE_DOMAIN", &*d)
         .output()
         .unwrap();
     assert!(!out.status.success());

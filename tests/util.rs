@@ -25,10 +25,46 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
-/// A fresh domain name for one test, so tests run in parallel without sharing ports.
-pub fn domain(tag: &str) -> String {
-    let name = format!("t{}{}", std::process::id(), tag);
-    name.chars().take(iolite_ports::MAX_DOMAIN_LEN).collect()
+/// A fresh domain for one test, so tests run in parallel without sharing ports. When it is
+/// dropped (after the test's processes, which are declared later), whatever dead processes
+/// left in shared memory is removed, and the domain's one bookkeeping file with it.
+pub struct TestDomain(String);
+
+impl TestDomain {
+    /// The domain `t<pid><tag>`.
+    pub fn new(tag: &str) -> Self {
+        let name = format!("t{}{}", std::process::id(), tag);
+        Self(name.chars().take(iolite_ports::MAX_DOMAIN_LEN).collect())
+    }
+}
+
+impl std::ops::Deref for TestDomain {
+    type Target = str;
+    fn deref(&self) -> &str {
+        &self.0
+    }
+}
+
+impl Drop for TestDomain {
+    fn drop(&mut self) {
+        if let Ok(d) = Domain::named(&self.0) {
+            d.remove_stale_resources();
+        }
+        let prefix = format!("iol{}_", self.0);
+        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if name.starts_with(&prefix) && name.ends_with("global_mgmt") {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+    }
+}
+
+/// Shorthand for [`TestDomain::new`].
+pub fn domain(tag: &str) -> TestDomain {
+    TestDomain::new(tag)
 }
 
 /// A child process that is stopped (SIGTERM, then SIGKILL) when dropped.
@@ -88,8 +124,9 @@ impl Proc {
         }
     }
 
-    /// Sends SIGTERM and waits for the exit status (SIGKILL after `grace`).
+    /// Closes stdin, sends SIGTERM and waits for the exit status (SIGKILL after `grace`).
     pub fn terminate(&mut self, grace: Duration) -> Option<std::process::ExitStatus> {
+        self.stdin = None;
         let mut c = self.child.take()?;
         // SAFETY: kill(2) on the pid of our own child, which has not been waited for yet.
         unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };

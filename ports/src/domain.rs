@@ -12,19 +12,10 @@ use crate::message::MessageKind;
 /// The default domain is iceoryx2's own (file prefix `iox2_`), so a client using the iceoryx2
 /// Python bindings with default settings sees iolite's ports. A named domain uses the prefix
 /// `iol<name>_`; tests use one per test so they can run in parallel.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Domain {
     name: Option<String>,
     config: Config,
-}
-
-impl Default for Domain {
-    fn default() -> Self {
-        Self {
-            name: None,
-            config: Config::default(),
-        }
-    }
 }
 
 /// The longest domain name.

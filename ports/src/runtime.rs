@@ -357,10 +357,8 @@ fn event_loop<M: Module>(
         if stop {
             return Ok(Ending::Stopped);
         }
-        if want_update {
-            if module.update(ctx).map_err(RuntimeError::Update)? == Flow::Stop {
-                return Ok(Ending::Stopped);
-            }
+        if want_update && module.update(ctx).map_err(RuntimeError::Update)? == Flow::Stop {
+            return Ok(Ending::Stopped);
         }
     }
 }

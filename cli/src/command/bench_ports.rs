@@ -716,7 +716,13 @@ struct SenderChild {
 impl SenderChild {
     /// Starts this executable as the sender of `case` in the domain `domain`.
     fn spawn(domain: &str, case: &Case) -> anyhow::Result<Self> {
-        let exe = std::env::current_exe().context("cannot find the iolite executable")?;
+        // /proc/self/exe still runs this very binary when a rebuild has replaced the file.
+        let proc_exe = std::path::Path::new("/proc/self/exe");
+        let exe = if proc_exe.exists() {
+            proc_exe.to_path_buf()
+        } else {
+            std::env::current_exe().context("cannot find the iolite executable")?
+        };
         let mut child = Command::new(&exe)
             .args(["--domain", domain, "bench", "ports", "--role"])
             .arg(case.to_spec())
@@ -1391,6 +1397,15 @@ const ROWS: [(Transport, Mode); 5] = [
     (Transport::Tcp, Mode::Event),
 ];
 
+/// The order in which the latency runs of one size are made.
+const RUN_ORDER: [(Transport, Mode); 5] = [
+    (Transport::Port, Mode::Event),
+    (Transport::Raw, Mode::Event),
+    (Transport::Port, Mode::Poll),
+    (Transport::Raw, Mode::Poll),
+    (Transport::Tcp, Mode::Event),
+];
+
 /// Runs every case, prints the tables, the ratios and the JSON line.
 fn run_benchmark(
     domain: &Domain,
@@ -1419,32 +1434,57 @@ fn run_benchmark(
             rate: args.rate,
             endpoint: String::new(),
         };
-        let mut rows = Vec::new();
-        for (transport, mode) in ROWS {
-            let mut run_case = |kind: Kind, count: usize| {
-                let case = Case {
-                    transport,
-                    mode,
-                    kind,
-                    count,
-                    ..base.clone()
-                };
-                eprintln!("bench ports: {case} ({count} frames)");
-                id += 1;
-                measure(domain, domain_name, &watch, case, id)
-            };
-            let latency = run_case(Kind::Latency, args.frames)?;
-            let throughput = match mode {
-                Mode::Event => Some(run_case(Kind::Throughput, tput_frames)?),
-                Mode::Poll => None,
-            };
-            rows.push(Row {
+        let mut run_case = |transport: Transport, mode: Mode, kind: Kind, count: usize| {
+            let case = Case {
                 transport,
                 mode,
-                latency,
-                throughput,
-            });
+                kind,
+                count,
+                ..base.clone()
+            };
+            eprintln!("bench ports: {case} ({count} frames)");
+            id += 1;
+            measure(domain, domain_name, &watch, case, id)
+        };
+        // Run the cases that are compared with each other back to back (latency of iolite
+        // and raw iceoryx2 first), so a change in the machine's load biases them least.
+        let mut latencies = Vec::new();
+        for (transport, mode) in RUN_ORDER {
+            latencies.push((
+                (transport, mode),
+                run_case(transport, mode, Kind::Latency, args.frames)?,
+            ));
         }
+        let mut throughputs = Vec::new();
+        for (transport, mode) in RUN_ORDER.into_iter().filter(|&(_, m)| m == Mode::Event) {
+            throughputs.push((
+                transport,
+                run_case(transport, mode, Kind::Throughput, tput_frames)?,
+            ));
+        }
+        let rows = ROWS
+            .into_iter()
+            .filter_map(|(transport, mode)| {
+                let latency = latencies
+                    .iter()
+                    .find(|(key, _)| *key == (transport, mode))?
+                    .1
+                    .clone();
+                let throughput = match mode {
+                    Mode::Event => throughputs
+                        .iter()
+                        .find(|(t, _)| *t == transport)
+                        .map(|(_, r)| r.clone()),
+                    Mode::Poll => None,
+                };
+                Some(Row {
+                    transport,
+                    mode,
+                    latency,
+                    throughput,
+                })
+            })
+            .collect();
         let report = SizeReport {
             label: base.size_label(),
             frame_len: base.frame_len(),

@@ -214,12 +214,11 @@ fn write(domain: &Domain, name: &str) -> anyhow::Result<ExitCode> {
             bail!("{name} is a {other:?} port; `port write` sends Bottles or joint values")
         }
     };
-    let stdin = std::io::stdin();
     let mut sent = 0u64;
     if kind == MessageKind::Bottle {
         let writer = PublisherBuilder::<BottleText>::new(ctx.node(), port).create()?;
-        for line in stdin.lock().lines() {
-            let line = line.context("reading standard input")?;
+        for line in stdin_lines(&ctx) {
+            let line = line?;
             match Bottle::parse(line.trim()) {
                 Ok(b) => {
                     let text = b.to_string();
@@ -234,8 +233,8 @@ fn write(domain: &Domain, name: &str) -> anyhow::Result<ExitCode> {
         }
     } else {
         let writer = PublisherBuilder::<Joints>::new(ctx.node(), port).create()?;
-        for line in stdin.lock().lines() {
-            let line = line.context("reading standard input")?;
+        for line in stdin_lines(&ctx) {
+            let line = line?;
             let values: Result<Vec<f64>, _> = line.split_whitespace().map(str::parse).collect();
             match values {
                 Ok(v) if v.iter().all(|x| x.is_finite()) => {
@@ -250,6 +249,33 @@ fn write(domain: &Domain, name: &str) -> anyhow::Result<ExitCode> {
     std::thread::sleep(Duration::from_millis(200));
     log::info!("sent {sent} messages on {name}");
     Ok(ExitCode::SUCCESS)
+}
+
+/// Lines of standard input until end of file or Ctrl-C / SIGTERM (which iceoryx2's signal
+/// handler would otherwise hold back while a read blocks).
+fn stdin_lines(ctx: &iolite_ports::Context) -> impl Iterator<Item = anyhow::Result<String>> + '_ {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::stdin().lock().lines() {
+            let end = line.is_err();
+            if tx.send(line).is_err() || end {
+                break;
+            }
+        }
+    });
+    std::iter::from_fn(move || {
+        loop {
+            match rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(line) => return Some(line.context("reading standard input")),
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return None,
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                    if ctx.node().wait(Duration::ZERO).is_err() {
+                        return None;
+                    }
+                }
+            }
+        }
+    })
 }
 
 fn warn_unread(readers: usize, name: &str) {
@@ -272,27 +298,25 @@ fn rpc(
         println!("{reply}");
         return Ok(ExitCode::SUCCESS);
     }
-    let stdin = std::io::stdin();
-    let mut out = std::io::stdout();
-    let interactive = std::io::IsTerminal::is_terminal(&stdin);
-    loop {
+    let interactive = std::io::IsTerminal::is_terminal(&std::io::stdin());
+    let prompt = || {
         if interactive {
             print!(">> ");
-            out.flush()?;
+            let _ = std::io::stdout().flush();
         }
-        let mut line = String::new();
-        if stdin.lock().read_line(&mut line)? == 0 {
-            break;
-        }
+    };
+    prompt();
+    for line in stdin_lines(&ctx) {
+        let line = line?;
         let line = line.trim();
-        if line.is_empty() {
-            continue;
+        if !line.is_empty() {
+            match client.call_text(line, timeout) {
+                Ok(reply) => println!("Response: {reply}"),
+                Err(e) if e.is_interrupted() => break,
+                Err(e) => eprintln!("error: {e}"),
+            }
         }
-        match client.call_text(line, timeout) {
-            Ok(reply) => println!("Response: {reply}"),
-            Err(e) if e.is_interrupted() => break,
-            Err(e) => eprintln!("error: {e}"),
-        }
+        prompt();
     }
     Ok(ExitCode::SUCCESS)
 }

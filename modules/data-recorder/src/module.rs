@@ -179,8 +179,14 @@ fn drain_track(track: &mut Track) -> Result<usize, RecorderError> {
     loop {
         let seq = match input {
             Input::Image(s) => write_one(s, writer, |m, w, seq, t| {
-                let frame = to_frame(m).map_err(|e| RecorderError::Setting(e))?;
-                Ok(w.write_image(seq, t, &frame)?)
+                match to_frame(m) {
+                    Ok(frame) => Ok(w.write_image(seq, t, &frame)?),
+                    Err(why) => {
+                        // Not storable: skip it (counted by the log), keep recording the rest.
+                        log::error!("{}: message {seq} not recorded: {why}", w.port());
+                        Ok(())
+                    }
+                }
             })?,
             Input::Joints(s) => write_one(s, writer, |m, w, seq, t| {
                 let b: Bottle = m.payload().iter().map(|v| Value::Float(*v)).collect();
