@@ -246,3 +246,50 @@ fn player_pairs_eyes_and_encoders_into_stereo_frames() {
     assert_eq!(l, frame(i, 0).data.as_slice());
     assert_eq!(r, frame(i, 1).data.as_slice());
 }
+
+#[test]
+fn modules_refuse_bad_settings_with_the_reason() {
+    let d = domain("settings");
+    let tmp = tempfile::tempdir().unwrap();
+    let new = tmp.path().join("new");
+    let new = new.to_str().unwrap();
+    let missing = tmp.path().join("nothing-here");
+    let cases: [(&str, &[&str], &str); 6] = [
+        ("data-player", &["--speed", "0"], "speed must be > 0"),
+        (
+            "data-player",
+            &["--dir", missing.to_str().unwrap()],
+            "nothing-here",
+        ),
+        (
+            "data-recorder",
+            &["--port", "/a:o"],
+            "--dir FOLDER is required",
+        ),
+        ("data-recorder", &["--dir", new], "no --port"),
+        (
+            "data-recorder",
+            &["--dir", new, "--port", "a:o"],
+            "invalid port name",
+        ),
+        (
+            "data-recorder",
+            &["--dir", new, "--port", "/a", "--image_format", "bmp"],
+            "use ppm or png",
+        ),
+    ];
+    for (bin, args, needle) in cases {
+        let out = std::process::Command::new(crate::util::bin(bin))
+            .args(args)
+            .env("IOLITE_DOMAIN", &*d)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{bin} {args:?}: {err}");
+        assert!(err.contains(needle), "{bin} {args:?}: {err}");
+    }
+    assert!(
+        !tmp.path().join("new").exists(),
+        "a refused start creates no folder"
+    );
+}

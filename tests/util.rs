@@ -48,16 +48,9 @@ impl std::ops::Deref for TestDomain {
 impl Drop for TestDomain {
     fn drop(&mut self) {
         if let Ok(d) = Domain::named(&self.0) {
-            d.remove_stale_resources();
-        }
-        let prefix = format!("iol{}_", self.0);
-        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-            for e in entries.flatten() {
-                let name = e.file_name().to_string_lossy().into_owned();
-                if name.starts_with(&prefix) && name.ends_with("global_mgmt") {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
+            // SAFETY: the domain is this test's alone, and its processes (declared after the
+            // domain) have been stopped by now.
+            unsafe { d.release() };
         }
     }
 }

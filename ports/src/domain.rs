@@ -112,6 +112,24 @@ impl Domain {
         removed
     }
 
+    /// Releases everything the domain left in shared memory once its work is over: the
+    /// resources of dead processes, and the one bookkeeping segment iceoryx2 keeps per domain
+    /// for good. Returns the number of dead processes cleaned up.
+    ///
+    /// # Safety
+    /// No process may use the domain any more (the caller owns a private domain, such as a
+    /// test's or a benchmark run's, and has stopped every process in it).
+    pub unsafe fn release(&self) -> usize {
+        let stale = self.remove_stale_resources();
+        // SAFETY: the caller guarantees that no process uses the domain.
+        let removed =
+            unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&self.config) };
+        if let Err(e) = removed {
+            log::debug!("cannot remove the bookkeeping segment of the domain: {e:?}");
+        }
+        stale
+    }
+
     /// Every port that is open in this domain, sorted by name.
     ///
     /// # Errors

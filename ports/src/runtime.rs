@@ -258,6 +258,34 @@ pub fn run<M: Module>(args: &ModuleArgs, finder: &ResourceFinder) -> Result<Endi
     run_configured(&ctx, module)
 }
 
+/// The `main` of a module binary, once its logger is installed: reads the arguments and
+/// `$IOLITE_DOMAIN` ([`ModuleArgs::from_env`]), prints `usage` for `--help`, finds the
+/// configuration on the standard search path, runs the module and maps the outcome to an
+/// exit code (0 on a clean stop or a signal, 1 on failure, 2 on a bad command line), with
+/// the error printed as `program: message`.
+pub fn module_main<M: Module>(program: &str, usage: &str) -> std::process::ExitCode {
+    use std::process::ExitCode;
+    let args = match ModuleArgs::from_env() {
+        Ok(args) if args.help => {
+            println!("{usage}");
+            return ExitCode::SUCCESS;
+        }
+        Ok(args) => args,
+        Err(e) => {
+            eprintln!("{program}: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let finder = ResourceFinder::standard(|k| std::env::var(k).ok());
+    match run::<M>(&args, &finder) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{program}: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
 /// Runs an already configured module (for callers that build it themselves, such as tests).
 ///
 /// # Errors

@@ -108,7 +108,12 @@ fn create_new_dir(path: &Path) -> Result<(), WriteError> {
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         fs::create_dir_all(parent).map_err(io_error(parent))?;
     }
-    fs::create_dir(path).map_err(|source| {
+    fs::create_dir(path).map_err(create_error(path))
+}
+
+/// Maps an error of creating `path` to [`WriteError::AlreadyExists`] or [`WriteError::Io`].
+fn create_error(path: &Path) -> impl FnOnce(io::Error) -> WriteError + '_ {
+    move |source| {
         if source.kind() == io::ErrorKind::AlreadyExists {
             WriteError::AlreadyExists {
                 path: path.to_path_buf(),
@@ -119,7 +124,7 @@ fn create_new_dir(path: &Path) -> Result<(), WriteError> {
                 source,
             }
         }
-    })
+    }
 }
 
 fn create_new_file(path: &Path) -> Result<File, WriteError> {
@@ -127,18 +132,7 @@ fn create_new_file(path: &Path) -> Result<File, WriteError> {
         .write(true)
         .create_new(true)
         .open(path)
-        .map_err(|source| {
-            if source.kind() == io::ErrorKind::AlreadyExists {
-                WriteError::AlreadyExists {
-                    path: path.to_path_buf(),
-                }
-            } else {
-                WriteError::Io {
-                    path: path.to_path_buf(),
-                    source,
-                }
-            }
-        })
+        .map_err(create_error(path))
 }
 
 /// The current time in seconds since the Unix epoch (0 if the clock is before it).

@@ -106,19 +106,13 @@ pub fn run(domain: Option<&str>, args: &BenchPortsArgs) -> anyhow::Result<ExitCo
 }
 
 /// Removes what the run's domain left in shared memory: the resources of a sender that had
-/// to be killed, and the domain's node counter (a file iceoryx2 never removes by itself).
+/// to be killed, and the domain's bookkeeping segment.
 fn release_domain(domain: &Domain) {
-    let stale = domain.remove_stale_resources();
+    // SAFETY: the domain is private to this run (named after this process id), every sender
+    // has been reaped and every port and node of this process is dropped.
+    let stale = unsafe { domain.release() };
     if stale > 0 {
         log::info!("removed the resources of {stale} killed sender(s)");
-    }
-    // SAFETY: the domain is private to this run (named after this process id), every sender
-    // has been reaped and every port and node of this process is dropped, so no process uses
-    // the segment.
-    let removed =
-        unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(domain.config()) };
-    if let Err(e) = removed {
-        log::debug!("cannot remove the domain's management segment: {e:?}");
     }
 }
 
