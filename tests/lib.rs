@@ -6,3 +6,4 @@ mod util;
 mod issue_2_ports;
 mod issue_2_recording;
 mod issue_2_rpc;
+mod issue_2_run;

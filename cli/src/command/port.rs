@@ -215,6 +215,7 @@ fn write(domain: &Domain, name: &str) -> anyhow::Result<ExitCode> {
         }
     };
     let mut sent = 0u64;
+    let mut unread = Unread(false);
     if kind == MessageKind::Bottle {
         let writer = PublisherBuilder::<BottleText>::new(ctx.node(), port).create()?;
         for line in stdin_lines(&ctx) {
@@ -222,10 +223,8 @@ fn write(domain: &Domain, name: &str) -> anyhow::Result<ExitCode> {
             match Bottle::parse(line.trim()) {
                 Ok(b) => {
                     let text = b.to_string();
-                    warn_unread(
-                        writer.publish(BottleHeader::default(), text.as_bytes())?,
-                        name,
-                    );
+                    let readers = writer.publish(BottleHeader::default(), text.as_bytes())?;
+                    unread.note(readers, name);
                     sent += 1;
                 }
                 Err(e) => eprintln!("not sent: {e}"),
@@ -238,7 +237,7 @@ fn write(domain: &Domain, name: &str) -> anyhow::Result<ExitCode> {
             let values: Result<Vec<f64>, _> = line.split_whitespace().map(str::parse).collect();
             match values {
                 Ok(v) if v.iter().all(|x| x.is_finite()) => {
-                    warn_unread(writer.publish(JointsHeader::default(), &v)?, name);
+                    unread.note(writer.publish(JointsHeader::default(), &v)?, name);
                     sent += 1;
                 }
                 _ => eprintln!("not sent: a joint state is a line of finite numbers"),
@@ -278,9 +277,15 @@ fn stdin_lines(ctx: &iolite_ports::Context) -> impl Iterator<Item = anyhow::Resu
     })
 }
 
-fn warn_unread(readers: usize, name: &str) {
-    if readers == 0 {
-        eprintln!("warning: no reader is connected to {name}");
+/// Warns once each time the port goes from having readers to having none.
+struct Unread(bool);
+
+impl Unread {
+    fn note(&mut self, readers: usize, name: &str) {
+        if readers == 0 && !self.0 {
+            eprintln!("warning: no reader is connected to {name}; messages are not delivered");
+        }
+        self.0 = readers == 0;
     }
 }
 

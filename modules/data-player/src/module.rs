@@ -220,7 +220,11 @@ fn open_output(ctx: &Context, part: &Part) -> Result<Output, PlayerError> {
     };
     let name = port.as_str();
     Ok(match part.kind() {
-        PartKind::Image { .. } => Output::Image(ctx.open_publisher::<Image>(name)?),
+        PartKind::Image { .. } => {
+            // Size the shared memory for the recorded frames, so no loan has to grow it.
+            let len = part.load_image(0).map_or(1, |f| f.data.len());
+            Output::Image(ctx.publisher::<Image>(name)?.initial_len(len).create()?)
+        }
         PartKind::Bottle => match joint_values(part) {
             Some(values) => Output::Joints(ctx.open_publisher::<Joints>(name)?, values),
             None => Output::Bottle(ctx.open_publisher::<BottleText>(name)?),
