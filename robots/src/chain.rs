@@ -87,7 +87,7 @@ impl Chain {
                 return Err(bad("limits must be finite with min <= max"));
             }
             let norm = j.axis.norm();
-            if !(norm > 1e-12 && norm.is_finite()) || !j.offset.is_finite() {
+            if !(norm > 1e-12 && norm.is_finite() && j.offset.is_finite()) {
                 return Err(bad("the axis must be non-zero and the offset finite"));
             }
             j.axis /= norm;

@@ -29,7 +29,8 @@ pub fn pose_from_matrix(m: &Matrix4) -> Option<Pose> {
     let err = (r.transpose() * r - nalgebra::Matrix3::identity())
         .abs()
         .max();
-    if !(err < 1e-6)
+    if err.is_nan()
+        || err >= 1e-6
         || (r.determinant() - 1.0).abs() > 1e-6
         || m.row(3) != nalgebra::RowVector4::new(0.0, 0.0, 0.0, 1.0)
     {
