@@ -23,9 +23,11 @@ pub mod chain;
 pub mod dh;
 pub mod math;
 pub mod model;
+pub mod urdf;
 
 pub use chain::{Chain, ChainError, Joint};
 pub use dh::{DhLink, DhTable};
 pub use model::{
     ModelError, Part, Version, eye_joints, icub_chain, icub_table, parse_table, torso_chain_order,
 };
+pub use urdf::{UrdfError, chain_from_urdf, chain_from_urdf_file, icub_urdf};
