@@ -21,12 +21,14 @@
 
 pub mod chain;
 pub mod dh;
+pub mod gaze;
 pub mod math;
 pub mod model;
 pub mod urdf;
 
 pub use chain::{Chain, ChainError, Joint};
 pub use dh::{DhLink, DhTable};
+pub use gaze::{GazeError, GazeLimits, GazeSolution, Head, fixation_of};
 pub use model::{
     ModelError, Part, Version, eye_joints, icub_chain, icub_table, parse_table, torso_chain_order,
 };
