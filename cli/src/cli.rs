@@ -24,9 +24,36 @@ pub enum Command {
     Port(PortCommand),
     /// Start the modules an application file lists, watch them, stop them on Ctrl-C.
     Run(RunArgs),
+    /// Inverse kinematics of an iCub arm: one pose, or a batch (one JSON object per line).
+    Ik(IkArgs),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+/// `iolite ik`
+#[derive(Debug, Args)]
+pub struct IkArgs {
+    /// The arm: right or left.
+    #[arg(long, default_value = "right")]
+    pub arm: String,
+    /// Kinematics version (v1, v1.7, v2, v2.7, v3).
+    #[arg(long, default_value = "v2")]
+    pub version: String,
+    /// Position only: the orientation of the target is ignored.
+    #[arg(long)]
+    pub xyz: bool,
+    /// The target: x y z ax ay az theta (root frame, metres, axis-angle in radians).
+    #[arg(long, num_args = 7, allow_negative_numbers = true, value_names = ["X", "Y", "Z", "AX", "AY", "AZ", "THETA"])]
+    pub pose: Option<Vec<f64>>,
+    /// Read one target per line from FILE (`-` for standard input) and write one JSON object
+    /// per line, in input order: {"ok", "q_deg", "pos_err", "ori_err"}.
+    #[arg(long, value_name = "FILE", conflicts_with = "pose")]
+    pub batch: Option<String>,
+    /// DOF mask, 10 values in chain order (torso pitch, roll, yaw, then the arm), 1 free and
+    /// 0 locked at 0, e.g. "0,0,0,1,1,1,1,1,1,1". Default: all free.
+    #[arg(long)]
+    pub dof: Option<String>,
 }
 
 /// `iolite port ...`
@@ -91,6 +118,8 @@ pub enum BenchCommand {
     /// Latency and throughput of stereo frames between two processes: iolite ports, raw
     /// iceoryx2 and a TCP loopback copy, event-driven and polling.
     Ports(BenchPortsArgs),
+    /// IK solve rate and time on random reachable targets, iolite vs the k crate.
+    Ik(BenchIkArgs),
 }
 
 /// `iolite bench ports`
@@ -105,4 +134,18 @@ pub struct BenchPortsArgs {
     /// Internal: the role of a child process (sender side), set by the benchmark itself.
     #[arg(long, hide = true)]
     pub role: Option<String>,
+}
+
+/// `iolite bench ik`
+#[derive(Debug, Args)]
+pub struct BenchIkArgs {
+    /// Random reachable full-pose targets per arm.
+    #[arg(long, default_value_t = 10000)]
+    pub targets: usize,
+    /// Seed of the random joint vectors the targets are made from.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Iterations of the k crate's solver (default: its own default, 10).
+    #[arg(long)]
+    pub k_iterations: Option<usize>,
 }

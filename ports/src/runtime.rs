@@ -148,6 +148,12 @@ pub trait Module: Sized {
     /// The default `--name` (e.g. `/SFM`).
     const DEFAULT_NAME: &'static str;
 
+    /// The default `--name` for these settings, when it depends on them (one instance per
+    /// arm: `/cartesianSolver/right_arm`); [`Module::DEFAULT_NAME`] otherwise.
+    fn default_name(_settings: &Self::Settings) -> String {
+        Self::DEFAULT_NAME.to_owned()
+    }
+
     /// The suffix of the RPC port (`/rpc`; yarpdataplayer uses `/rpc:i`).
     const RPC_SUFFIX: &'static str = "/rpc";
 
@@ -250,8 +256,12 @@ pub fn resolve_settings<M: Module>(
 /// [`RuntimeError`] for bad configuration, port failures and module failures.
 pub fn run<M: Module>(args: &ModuleArgs, finder: &ResourceFinder) -> Result<Ending, RuntimeError> {
     let settings = resolve_settings::<M>(args, finder)?;
-    let name_text = args.name.as_deref().unwrap_or(M::DEFAULT_NAME);
-    let name = ModuleName::new(name_text).map_err(|e| PortError::new(name_text, e.into()))?;
+    let name_text = args
+        .name
+        .clone()
+        .unwrap_or_else(|| M::default_name(&settings));
+    let name =
+        ModuleName::new(&name_text).map_err(|e| PortError::new(name_text.as_str(), e.into()))?;
     let domain = Domain::from_option(args.domain.as_deref())?;
     let ctx = Context::new(name, domain)?;
     let module = M::configure(&ctx, settings).map_err(RuntimeError::Configure)?;
@@ -383,6 +393,12 @@ fn event_loop<M: Module>(
             })?;
         }
         if stop {
+            // The reply to `quit` sits in this process's shared memory: keep serving a moment
+            // so the client can take it before the memory goes away with the process.
+            let until = std::time::Instant::now() + QUIT_LINGER;
+            while let Some(left) = until.checked_duration_since(std::time::Instant::now()) {
+                rpc.serve_for(left, |_| nack("shutting down"))?;
+            }
             return Ok(Ending::Stopped);
         }
         if want_update && module.update(ctx).map_err(RuntimeError::Update)? == Flow::Stop {
@@ -390,6 +406,10 @@ fn event_loop<M: Module>(
         }
     }
 }
+
+/// How long a module that was told to quit over RPC keeps its RPC port, so the reply
+/// reaches the client.
+const QUIT_LINGER: std::time::Duration = std::time::Duration::from_millis(150);
 
 /// A module's reply to `command`, with the built-in words; the flag says "stop afterwards".
 fn answer<M: Module>(ctx: &Context, module: &mut M, command: &Bottle) -> (Bottle, bool) {

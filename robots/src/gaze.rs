@@ -282,20 +282,30 @@ impl Head {
 /// as iKin's `computeFixationPointData`; `None` when the axes are parallel or the point is
 /// behind either eye.
 pub fn fixation_of(left: &Pose, right: &Pose) -> Option<Point3> {
-    let (ol, or) = (left.translation.vector, right.translation.vector);
-    let (zl, zr) = (left.rotation * Vector3::z(), right.rotation * Vector3::z());
-    let q1 = zr.dot(&zl);
+    ray_midpoint(
+        &left.translation.vector,
+        &(left.rotation * Vector3::z()),
+        &right.translation.vector,
+        &(right.rotation * Vector3::z()),
+    )
+}
+
+/// The midpoint of the closest points of the rays `o1 + t d1` and `o2 + t d2` (unit
+/// directions), for t > 0 on both; `None` when they are parallel or meet behind an origin.
+/// This is stereo triangulation of two pixel rays, and the fixation point of two eyes.
+pub fn ray_midpoint(o1: &Vector3, d1: &Vector3, o2: &Vector3, d2: &Vector3) -> Option<Point3> {
+    let q1 = d2.dot(d1);
     let q3 = q1 * q1 - 1.0;
     if q3.abs() < 1e-12 {
         return None;
     }
-    let d = ol - or;
-    let tl = (zl - q1 * zr).dot(&d) / q3;
-    let tr = (q1 * zl - zr).dot(&d) / q3;
-    if tl <= 0.0 || tr <= 0.0 {
+    let d = o1 - o2;
+    let t1 = (d1 - q1 * d2).dot(&d) / q3;
+    let t2 = (q1 * d1 - d2).dot(&d) / q3;
+    if t1 <= 0.0 || t2 <= 0.0 {
         return None;
     }
-    Some(Point3::from((ol + tl * zl + or + tr * zr) / 2.0))
+    Some(Point3::from((o1 + t1 * d1 + o2 + t2 * d2) / 2.0))
 }
 
 #[cfg(test)]

@@ -22,13 +22,15 @@
 pub mod chain;
 pub mod dh;
 pub mod gaze;
+pub mod ik;
 pub mod math;
 pub mod model;
 pub mod urdf;
 
 pub use chain::{Chain, ChainError, Joint};
 pub use dh::{DhLink, DhTable};
-pub use gaze::{GazeError, GazeLimits, GazeSolution, Head, fixation_of};
+pub use gaze::{GazeError, GazeLimits, GazeSolution, Head, fixation_of, ray_midpoint};
+pub use ik::{IkError, IkOptions, IkSolution, LinearConstraint, RestPosture, Target};
 pub use model::{
     ModelError, Part, Version, eye_joints, icub_chain, icub_table, parse_table, torso_chain_order,
 };

@@ -1,6 +1,8 @@
 //! One file per verb; [`run`] dispatches.
 
+pub mod bench_ik;
 pub mod bench_ports;
+mod ik;
 mod port;
 mod run_app;
 
@@ -14,6 +16,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Port(cmd) => port::run(domain, cmd),
         Command::Run(args) => run_app::run(domain, &args),
+        Command::Ik(args) => ik::run(&args),
         Command::Bench(BenchCommand::Ports(args)) => bench_ports::run(domain, &args),
+        Command::Bench(BenchCommand::Ik(args)) => bench_ik::run(&args),
     }
 }

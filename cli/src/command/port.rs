@@ -297,7 +297,7 @@ fn rpc(
 ) -> anyhow::Result<ExitCode> {
     let port = PortName::new(name)?;
     let ctx = tool_context(domain, "rpc")?;
-    let client = RpcClient::open(ctx.node(), port)?;
+    let client = open_client(&ctx, port, timeout)?;
     if !command.is_empty() {
         let reply = client.call_text(&command.join(" "), timeout)?;
         println!("{reply}");
@@ -324,6 +324,29 @@ fn rpc(
         prompt();
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Connects to an RPC port. A port whose server is still starting (the service exists, its
+/// server not yet) is retried until `timeout`; a port nobody has opened fails at once.
+fn open_client(
+    ctx: &iolite_ports::Context,
+    port: PortName,
+    timeout: Duration,
+) -> anyhow::Result<RpcClient> {
+    let start = Instant::now();
+    loop {
+        match RpcClient::open(ctx.node(), port.clone()) {
+            Err(e)
+                if matches!(e.kind, iolite_ports::PortErrorKind::NoServer)
+                    && start.elapsed() < timeout =>
+            {
+                if ctx.node().wait(Duration::from_millis(20)).is_err() {
+                    bail!("interrupted while waiting for the server of {port}");
+                }
+            }
+            other => return Ok(other?),
+        }
+    }
 }
 
 fn hz(domain: &Domain, name: &str, span: Duration) -> anyhow::Result<ExitCode> {
