@@ -67,8 +67,8 @@ pub use message::{
 pub use name::{MAX_PORT_NAME_LEN, ModuleName, PortName, PortNameError, PortNameErrorKind};
 pub use rpc::{MAX_MESSAGE_BYTES, RpcClient, RpcServer, nack};
 pub use runtime::{
-    Context, Ending, Flow, Module, ModuleError, Reply, RuntimeError, module_main, resolve_settings,
-    run, run_configured,
+    Context, Ending, Flow, Module, ModuleError, Reply, RuntimeError, module_main, reply_to,
+    resolve_settings, run, run_configured,
 };
 pub use stream::{
     Delivery, Loan, LoanUninit, Publisher, PublisherBuilder, Qos, Received, Subscriber,

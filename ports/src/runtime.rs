@@ -27,6 +27,20 @@ use crate::stream::{
     Publisher, PublisherBuilder, Subscriber, SubscriberBuilder, drain, wake_listener,
 };
 
+/// The reply to an RPC command that a module parses with its own grammar: `parsed` is
+/// `Ok(None)` for words that are not the module's (the runtime then answers the built-in
+/// ones), and every error (of parsing or of `answer`) becomes `[nack] "reason"`.
+pub fn reply_to<C>(
+    parsed: Result<Option<C>, String>,
+    answer: impl FnOnce(C) -> Result<Reply, String>,
+) -> Reply {
+    match parsed {
+        Ok(Some(command)) => answer(command).unwrap_or_else(|reason| Reply::Send(nack(&reason))),
+        Ok(None) => Reply::Unknown,
+        Err(reason) => Reply::Send(nack(&reason)),
+    }
+}
+
 /// A module's own failure, boxed with its typed source.
 pub type ModuleError = Box<dyn std::error::Error + Send + Sync + 'static>;
 

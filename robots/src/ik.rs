@@ -1000,16 +1000,11 @@ impl<'a> Solver<'a> {
             for (r, &i) in self.act.iter().enumerate() {
                 let x = self.q[self.free[i]];
                 let d = self.b[r];
-                if x + d < self.lo[i] {
-                    self.dx[i] = self.lo[i] - x;
+                let (step, hit) = bounded_step(x, d, self.lo[i], self.hi[i]);
+                self.dx[i] = step;
+                if hit {
                     self.fixed[i] = true;
                     violated = true;
-                } else if x + d > self.hi[i] {
-                    self.dx[i] = self.hi[i] - x;
-                    self.fixed[i] = true;
-                    violated = true;
-                } else {
-                    self.dx[i] = d;
                 }
             }
             if !violated {
@@ -1226,16 +1221,11 @@ impl<'a> Solver<'a> {
                 }
                 let x = self.q[self.free[k]];
                 let step = (c[k] - jmu) / d[k];
-                if x + step < self.lo[k] {
-                    self.dx[k] = self.lo[k] - x;
+                let (bounded, hit) = bounded_step(x, step, self.lo[k], self.hi[k]);
+                self.dx[k] = bounded;
+                if hit {
                     self.fixed[k] = true;
                     violated = true;
-                } else if x + step > self.hi[k] {
-                    self.dx[k] = self.hi[k] - x;
-                    self.fixed[k] = true;
-                    violated = true;
-                } else {
-                    self.dx[k] = step;
                 }
             }
             if !violated {
@@ -1340,6 +1330,18 @@ fn cholesky_solve(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
         b[i] = s / a[i * n + i];
     }
     true
+}
+
+/// The step `d` from `x` cut at the bounds: the step that lands on the bound it would cross,
+/// and whether it hit one.
+fn bounded_step(x: f64, d: f64, lo: f64, hi: f64) -> (f64, bool) {
+    if x + d < lo {
+        (lo - x, true)
+    } else if x + d > hi {
+        (hi - x, true)
+    } else {
+        (d, false)
+    }
 }
 
 #[cfg(test)]

@@ -61,3 +61,49 @@ pub fn rotation_from_axis_angle(axis: &Vector3, theta: f64) -> Option<Rotation> 
     let unit = nalgebra::Unit::try_new(*axis, 1e-12)?;
     Some(Rotation::from_axis_angle(&unit, theta))
 }
+
+/// A pose in iCub's wire form `x y z ax ay az theta` (metres, unit axis, radians), as
+/// iKin's `askForPose` and iKinGazeCtrl's `get pose` carry it; identity rotations give the
+/// axis (0 0 1) and angle 0.
+pub fn pose_to_wire(p: &Pose) -> [f64; 7] {
+    let t = p.translation.vector;
+    let (axis, angle) = p
+        .rotation
+        .axis_angle()
+        .map_or((Vector3::z(), 0.0), |(a, ang)| (a.into_inner(), ang));
+    [t.x, t.y, t.z, axis.x, axis.y, axis.z, angle]
+}
+
+/// The pose of iCub's wire form `x y z ax ay az theta`; `None` for a non-finite value or a
+/// zero axis with a non-zero angle.
+pub fn pose_from_wire(v: &[f64; 7]) -> Option<Pose> {
+    if !v.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    let rotation = rotation_from_axis_angle(&Vector3::new(v[3], v[4], v[5]), v[6])?;
+    Some(Pose::from_parts(
+        nalgebra::Translation3::new(v[0], v[1], v[2]),
+        rotation,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wire_poses_round_trip() {
+        let p = Pose::from_parts(
+            nalgebra::Translation3::new(1.0, 2.0, 3.0),
+            Rotation::from_axis_angle(&Vector3::y_axis(), 0.5),
+        );
+        let v = pose_to_wire(&p);
+        assert_eq!(&v[..3], &[1.0, 2.0, 3.0]);
+        assert!((v[4] - 1.0).abs() < 1e-12 && (v[6] - 0.5).abs() < 1e-12);
+        let back = pose_from_wire(&v).unwrap();
+        assert!((back.to_homogeneous() - p.to_homogeneous()).abs().max() < 1e-12);
+        assert_eq!(pose_to_wire(&Pose::identity())[6], 0.0);
+        assert!(pose_from_wire(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).is_none());
+        assert!(pose_from_wire(&[f64::NAN, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]).is_none());
+    }
+}

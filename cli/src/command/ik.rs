@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context as _, bail};
 use iolite_robots::ik::{IkOptions, IkSolution, Target, solve, solve_batch};
-use iolite_robots::math::{Pose, Vector3, rotation_from_axis_angle};
+use iolite_robots::math::{Vector3, pose_from_wire, pose_to_wire};
 use iolite_robots::{Chain, Part, icub_chain};
 use serde_json::json;
 
@@ -51,13 +51,12 @@ pub fn parse_target(values: &[f64], position_only: bool) -> Result<Target, Strin
     if !v.iter().all(|x| x.is_finite()) {
         return Err("the target has a non-finite value".into());
     }
-    let position = Vector3::new(v[0], v[1], v[2]);
     if position_only {
-        return Ok(Target::Position(position));
+        return Ok(Target::Position(Vector3::new(v[0], v[1], v[2])));
     }
-    let rotation = rotation_from_axis_angle(&Vector3::new(v[3], v[4], v[5]), v[6])
-        .ok_or("the rotation axis is zero with a non-zero angle")?;
-    Ok(Target::Pose(Pose::from_parts(position.into(), rotation)))
+    pose_from_wire(&v)
+        .map(Target::Pose)
+        .ok_or_else(|| "the rotation axis is zero with a non-zero angle".into())
 }
 
 fn line_numbers(line: &str) -> Result<Vec<f64>, String> {
@@ -107,15 +106,10 @@ pub fn run(args: &IkArgs) -> anyhow::Result<ExitCode> {
         for (name, q) in names.iter().zip(&s.q) {
             println!("  {name:<20} {:>10.4} deg", q.to_degrees());
         }
-        let t = s.pose.translation.vector;
-        let (axis, angle) = s
-            .pose
-            .rotation
-            .axis_angle()
-            .map_or((Vector3::z(), 0.0), |(a, g)| (a.into_inner(), g));
+        let w = pose_to_wire(&s.pose);
         println!(
             "  pose  {:.6} {:.6} {:.6}  {:.6} {:.6} {:.6} {:.6}",
-            t.x, t.y, t.z, axis.x, axis.y, axis.z, angle
+            w[0], w[1], w[2], w[3], w[4], w[5], w[6]
         );
         println!(
             "  pos_err {:.3e} m  ori_err {:.3e} rad",

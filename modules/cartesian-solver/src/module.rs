@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, Vocab, nack};
+use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, Vocab, reply_to};
 use iolite_robots::{Part, Version};
 use serde::{Deserialize, Serialize};
 
@@ -248,13 +248,7 @@ impl Module for SolverModule {
     }
 
     fn respond(&mut self, _ctx: &Context, command: &Bottle) -> Reply {
-        match parse(command) {
-            Ok(Some(cmd)) => self
-                .answer(cmd)
-                .unwrap_or_else(|reason| Reply::Send(nack(&reason))),
-            Ok(None) => Reply::Unknown,
-            Err(reason) => Reply::Send(nack(&reason)),
-        }
+        reply_to(parse(command), |cmd| self.answer(cmd))
     }
 
     fn help(&self) -> Vec<String> {

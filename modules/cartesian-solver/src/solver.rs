@@ -3,7 +3,7 @@
 //! degrees.
 
 use iolite_robots::ik::{IkOptions, IkSolution, RestPosture, Target, solve, solve_batch};
-use iolite_robots::math::{Pose, Vector3, rotation_from_axis_angle};
+use iolite_robots::math::{self, Pose, pose_to_wire};
 use iolite_robots::{Chain, Part, Version, icub_chain};
 
 /// Full pose or position only, as iKin's `pose full|xyz`.
@@ -47,25 +47,8 @@ pub struct WireAnswer {
 /// # Errors
 /// A reason when a value is not finite or the axis is zero with a non-zero angle.
 pub fn pose_from_wire(v: &[f64; 7]) -> Result<Pose, String> {
-    if !v.iter().all(|x| x.is_finite()) {
-        return Err("the pose has a non-finite value".into());
-    }
-    let rot = rotation_from_axis_angle(&Vector3::new(v[3], v[4], v[5]), v[6])
-        .ok_or("the rotation axis is zero")?;
-    Ok(Pose::from_parts(
-        nalgebra::Translation3::new(v[0], v[1], v[2]),
-        rot,
-    ))
-}
-
-/// iKin's wire form of a pose.
-pub fn pose_to_wire(p: &Pose) -> [f64; 7] {
-    let t = p.translation.vector;
-    let (axis, angle) = p
-        .rotation
-        .axis_angle()
-        .map_or((Vector3::z(), 0.0), |(a, ang)| (a.into_inner(), ang));
-    [t.x, t.y, t.z, axis.x, axis.y, axis.z, angle]
+    math::pose_from_wire(v)
+        .ok_or_else(|| "the pose has a non-finite value or a zero rotation axis".to_owned())
 }
 
 impl ArmSolver {
@@ -321,5 +304,6 @@ mod tests {
             assert!((a - b).abs() < 1e-12);
         }
         assert!(pose_from_wire(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).is_err());
+        assert!(pose_from_wire(&[f64::NAN, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]).is_err());
     }
 }

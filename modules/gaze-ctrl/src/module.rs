@@ -7,9 +7,9 @@ use std::time::Duration;
 use iolite_calib::{Intrinsics, Resolution, StereoIntrinsics, parse_icub_eyes_ini};
 use iolite_ports::{
     Bottle, Context, Envelope, Flow, Joints, JointsHeader, Module, ModuleError, PortName,
-    Publisher, Reply, Subscriber, Value, Vocab, nack,
+    Publisher, Reply, Subscriber, Value, Vocab, reply_to,
 };
-use iolite_robots::math::{Pose, Vector3};
+use iolite_robots::math::{Pose, Vector3, pose_to_wire};
 use iolite_robots::{Head, Version, ray_midpoint};
 use serde::{Deserialize, Serialize};
 
@@ -94,15 +94,6 @@ fn floats(values: &[f64]) -> Value {
     Value::List(values.iter().map(|v| Value::Float(*v)).collect())
 }
 
-fn pose_vector(p: &Pose) -> [f64; 7] {
-    let t = p.translation.vector;
-    let (axis, angle) = p
-        .rotation
-        .axis_angle()
-        .map_or((Vector3::z(), 0.0), |(a, ang)| (a.into_inner(), ang));
-    [t.x, t.y, t.z, axis.x, axis.y, axis.z, angle]
-}
-
 impl GazeModule {
     fn eye_pose(&self, eye: Eye) -> Result<Pose, String> {
         let (head, _) = self
@@ -150,7 +141,7 @@ impl GazeModule {
                 };
                 let env = self.head.map(|(_, e)| e).unwrap_or_default();
                 ack([
-                    floats(&pose_vector(&pose)),
+                    floats(&pose_to_wire(&pose)),
                     Value::List(Bottle::new().with(env.seq as i64).with(env.stamp)),
                 ])
             }
@@ -332,13 +323,7 @@ impl Module for GazeModule {
     }
 
     fn respond(&mut self, _ctx: &Context, command: &Bottle) -> Reply {
-        match parse(command) {
-            Ok(Some(cmd)) => self
-                .answer(cmd)
-                .unwrap_or_else(|reason| Reply::Send(nack(&reason))),
-            Ok(None) => Reply::Unknown,
-            Err(reason) => Reply::Send(nack(&reason)),
-        }
+        reply_to(parse(command), |cmd| self.answer(cmd))
     }
 
     fn help(&self) -> Vec<String> {
@@ -355,22 +340,5 @@ impl Module for GazeModule {
         ]
         .map(String::from)
         .to_vec()
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn pose_vector_is_axis_angle() {
-        let p = Pose::from_parts(
-            nalgebra::Translation3::new(1.0, 2.0, 3.0),
-            nalgebra::UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.5),
-        );
-        let v = pose_vector(&p);
-        assert_eq!(&v[..3], &[1.0, 2.0, 3.0]);
-        assert!((v[4] - 1.0).abs() < 1e-12 && (v[6] - 0.5).abs() < 1e-12);
-        assert_eq!(pose_vector(&Pose::identity())[6], 0.0);
     }
 }
