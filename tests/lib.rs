@@ -8,4 +8,5 @@ mod issue_2_recording;
 mod issue_2_rpc;
 mod issue_2_run;
 mod issue_3_gaze;
+mod issue_3_reachability;
 mod issue_3_solver;

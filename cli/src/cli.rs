@@ -29,7 +29,35 @@ pub enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// GRASPA reachability (S0 per board region): the arm's IK on a GRASPA pose set placed
+    /// in front of iCub, optionally beside the real robot's reached poses, and a PNG top view.
+    #[command(long_about = REACHABILITY_ABOUT)]
+    Reachability(ReachabilityArgs),
 }
+
+/// The long help of `iolite reachability`.
+const REACHABILITY_ABOUT: &str = "\
+GRASPA reachability (S0 per board region) of an iCub arm.
+
+Each GRASPA pose set (millimetres, board frame) is placed on the board, the board in iCub's
+root frame (x backward, y right, z up, metres); the arm's IK (iolite-robots, all 10 joints)
+then gives the closest hand pose, scored with GRASPA's rule: reached when the position error
+is <= --pos-threshold and the orientation error sin(angle(R_d R_r^T)) is <= --ori-threshold.
+Only the 16 poses Reachable_frame00..33 count; S0 of a region = reached / poses in it, pooled
+over the sets given. --reached scores the real robot's reached poses (same format) against
+the same sets, printed beside the prediction.
+
+Default board pose: x -0.15 y 0.25 z -0.15 m, yaw 90 deg: board x along root +y (robot's
+right), board y along root -x (away from the robot), the board on the table 0.15 m below the
+root, its centre 0.33 m in front of the robot on its mid-plane. It is the round placement
+for which all of the real iCub's reached poses (GRASPA reached_poses1..3.xml) are reachable
+by iolite's right-arm model, and the one for which the set poses are iCub's own hand-frame
+conventions (set 2: palm down, fingers forward).
+
+Differences from GRASPA's script: the orientation error uses the matrix product R_d R_r^T
+(the script multiplies the matrices element-wise); the script's value is printed beside the
+real data for comparison. sin(angle) folds above 90 deg (GRASPA's definition, the default);
+--ori-metric angle uses the angle itself.";
 
 /// `iolite ik`
 #[derive(Debug, Args)]
@@ -54,6 +82,59 @@ pub struct IkArgs {
     /// 0 locked at 0, e.g. "0,0,0,1,1,1,1,1,1,1". Default: all free.
     #[arg(long)]
     pub dof: Option<String>,
+}
+
+/// `iolite reachability`
+#[derive(Debug, Args)]
+pub struct ReachabilityArgs {
+    /// The arm: right or left.
+    #[arg(long, default_value = "right")]
+    pub arm: String,
+    /// Kinematics version (v1, v1.7, v2, v2.7, v3).
+    #[arg(long, default_value = "v2")]
+    pub version: String,
+    /// A GRASPA reachability pose set (XML, millimetres, board frame); repeat the option to
+    /// pool several sets, e.g. reachability_set_poses_{1,2,3}.xml.
+    #[arg(long, value_name = "FILE", required = true)]
+    pub poses: Vec<PathBuf>,
+    /// The real robot's reached poses for the sets (same format, board frame), one per
+    /// --poses in the same order: scored with the same rule and printed beside the IK.
+    #[arg(long, value_name = "FILE")]
+    pub reached: Vec<PathBuf>,
+    /// A GRASPA layout (XML): print the S0 of the region each of its objects is in; repeat
+    /// for several layouts.
+    #[arg(long, value_name = "FILE")]
+    pub layout: Vec<PathBuf>,
+    /// The board in the root frame, "x y z yaw" (metres, degrees about root z); default
+    /// "-0.15 0.25 -0.15 90" (see the long help).
+    #[arg(long, value_name = "\"X Y Z YAW\"", allow_hyphen_values = true)]
+    pub board: Option<String>,
+    /// Position threshold of a reached pose, metres (GRASPA: 0.02).
+    #[arg(long, default_value_t = 0.02)]
+    pub pos_threshold: f64,
+    /// Orientation threshold of a reached pose, in the unit of --ori-metric (GRASPA: 0.5).
+    #[arg(long, default_value_t = 0.5)]
+    pub ori_threshold: f64,
+    /// Orientation error: `sin` (GRASPA's sin of the rotation angle, folds above 90 deg) or
+    /// `angle` (the rotation angle in radians).
+    #[arg(long, default_value = "sin")]
+    pub ori_metric: String,
+    /// Where to write the PNG top view of reached and missed poses.
+    #[arg(long, value_name = "FILE", default_value = "reachability.png")]
+    pub png: PathBuf,
+    /// Do not write the PNG.
+    #[arg(long, conflicts_with = "png")]
+    pub no_png: bool,
+    /// Overwrite the PNG if it exists.
+    #[arg(long)]
+    pub force: bool,
+    /// Accept a malformed XML file by keeping each <ManipulationObject> that parses on its
+    /// own (GRASPA's reached_poses3.xml is truncated); the skipped ones are reported.
+    #[arg(long)]
+    pub lenient: bool,
+    /// Print every pose: region, position and orientation errors, reached or not.
+    #[arg(long)]
+    pub details: bool,
 }
 
 /// `iolite port ...`

@@ -4,6 +4,7 @@ pub mod bench_ik;
 pub mod bench_ports;
 mod ik;
 mod port;
+mod reachability;
 mod run_app;
 
 use std::process::ExitCode;
@@ -17,6 +18,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Port(cmd) => port::run(domain, cmd),
         Command::Run(args) => run_app::run(domain, &args),
         Command::Ik(args) => ik::run(&args),
+        Command::Reachability(args) => reachability::run(&args),
         Command::Bench(BenchCommand::Ports(args)) => bench_ports::run(domain, &args),
         Command::Bench(BenchCommand::Ik(args)) => bench_ik::run(&args),
     }
