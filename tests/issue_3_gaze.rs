@@ -89,5 +89,18 @@ fn gaze_ctrl_projects_triangulates_and_fixates() {
         rpc(&d, "/g/rpc", &["solve", "3D", "(0.5 0.0 0.3)"]).starts_with("[nack] \"out of range")
     );
     assert!(rpc(&d, "/g/rpc", &["get", "2D", "(left 0.5 0 0.3)"]).contains("behind the camera"));
+
+    // Bound joints stay where they are bound.
+    assert_eq!(rpc(&d, "/g/rpc", &["bind", "yaw", "0", "0"]), "[ack]");
+    let s = Bottle::parse(&rpc(&d, "/g/rpc", &["solve", "3D", "(-0.4 0.0 0.0)"])).unwrap();
+    let angles = s.get(1).and_then(|v| v.as_list()).unwrap();
+    assert_eq!(
+        angles.get(2).unwrap().as_float(),
+        Some(0.0),
+        "neck yaw bound at 0: {s}"
+    );
+    assert_eq!(rpc(&d, "/g/rpc", &["clear", "yaw"]), "[ack]");
+    assert!(rpc(&d, "/g/rpc", &["look", "mono", "(left 160 120 0.4)"]).starts_with("[ack]"));
+    assert!(rpc(&d, "/g/rpc", &["bind", "pitch", "5", "-5"]).starts_with("[nack]"));
     assert!(rpc(&d, "/g/rpc", &["get", "3D", "mono", "(left 1 2)"]).starts_with("[nack]"));
 }

@@ -164,7 +164,9 @@ pub enum PortCommand {
     Rpc {
         /// The RPC port.
         name: String,
-        /// A command to send once (words of one Bottle), e.g. `getStatus`.
+        /// A command to send once (words of one Bottle), e.g. `getStatus` or
+        /// `Root -0.3 0.1 0.0` (negative numbers need no `--`).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         command: Vec<String>,
         /// Seconds to wait for each reply.
         #[arg(long, default_value_t = 5.0)]

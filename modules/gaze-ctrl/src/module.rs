@@ -10,10 +10,10 @@ use iolite_ports::{
     Publisher, Reply, Subscriber, Value, Vocab, reply_to,
 };
 use iolite_robots::math::{Pose, Vector3, pose_to_wire};
-use iolite_robots::{Head, Version, ray_midpoint};
+use iolite_robots::{GazeLimits, Head, Version, ray_midpoint};
 use serde::{Deserialize, Serialize};
 
-use crate::rpc::{Eye, Frame, GazeCommand, parse};
+use crate::rpc::{Bound, Eye, Frame, GazeCommand, parse};
 
 /// The module's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -70,6 +70,8 @@ pub enum GazeModuleError {
 /// The gaze module.
 pub struct GazeModule {
     head_model: Head,
+    /// The head's limits from the settings, restored by `clear`.
+    limits: GazeLimits,
     cameras: StereoIntrinsics,
     head_in: Subscriber<Joints>,
     torso_in: Subscriber<Joints>,
@@ -127,6 +129,32 @@ impl GazeModule {
         ))
     }
 
+    /// The root-frame point at depth `z` seen at pixel (u, v) of `eye`.
+    fn mono_point(
+        &self,
+        eye: Eye,
+        u: f64,
+        v: f64,
+        z: f64,
+    ) -> Result<iolite_robots::math::Point3, String> {
+        let p = self
+            .camera(eye)
+            .back_project(u, v, z)
+            .ok_or("depth must be > 0")?;
+        Ok(self.eye_pose(eye)? * p)
+    }
+
+    /// The root-frame point triangulated from a left and a right pixel.
+    fn stereo_point(
+        &self,
+        [ul, vl, ur, vr]: [f64; 4],
+    ) -> Result<iolite_robots::math::Point3, String> {
+        let (ol, dl) = self.ray(Eye::Left, ul, vl)?;
+        let (or, dr) = self.ray(Eye::Right, ur, vr)?;
+        ray_midpoint(&ol, &dl, &or, &dr)
+            .ok_or_else(|| "the two rays do not meet in front of the cameras".to_owned())
+    }
+
     fn answer(&mut self, cmd: GazeCommand) -> Result<Reply, String> {
         Ok(match cmd {
             GazeCommand::Pose(frame) => {
@@ -154,18 +182,11 @@ impl GazeModule {
                 ack([floats(&[u, v])])
             }
             GazeCommand::Mono(eye, u, v, z) => {
-                let p = self
-                    .camera(eye)
-                    .back_project(u, v, z)
-                    .ok_or("depth must be > 0")?;
-                let x = self.eye_pose(eye)? * p;
+                let x = self.mono_point(eye, u, v, z)?;
                 ack([floats(&[x.x, x.y, x.z])])
             }
-            GazeCommand::Stereo([ul, vl, ur, vr]) => {
-                let (ol, dl) = self.ray(Eye::Left, ul, vl)?;
-                let (or, dr) = self.ray(Eye::Right, ur, vr)?;
-                let x = ray_midpoint(&ol, &dl, &or, &dr)
-                    .ok_or("the two rays do not meet in front of the cameras")?;
+            GazeCommand::Stereo(pixels) => {
+                let x = self.stereo_point(pixels)?;
                 ack([floats(&[x.x, x.y, x.z])])
             }
             GazeCommand::Proj(eye, u, v, [a, b, c, d]) => {
@@ -189,6 +210,40 @@ impl GazeModule {
                     .fixation_point(&self.torso, &head)
                     .map_err(|e| e.to_string())?;
                 ack([floats(&[f.x, f.y, f.z])])
+            }
+            GazeCommand::LookMono(eye, u, v, z) => {
+                let target = self.mono_point(eye, u, v, z)?;
+                self.answer(GazeCommand::Look(target))?
+            }
+            GazeCommand::LookStereo(pixels) => {
+                let target = self.stereo_point(pixels)?;
+                self.answer(GazeCommand::Look(target))?
+            }
+            GazeCommand::Bind(which, lo, hi) => {
+                let l = &mut self.head_model.limits;
+                match which {
+                    Bound::Pitch => l.neck_pitch = (lo, hi),
+                    Bound::Roll => l.neck_roll = (lo, hi),
+                    Bound::Yaw => l.neck_yaw = (lo, hi),
+                    Bound::Eyes => {
+                        l.version = (0.0, 0.0);
+                        l.vergence = (lo, hi);
+                    }
+                }
+                ack([])
+            }
+            GazeCommand::Clear(which) => {
+                let (l, d) = (&mut self.head_model.limits, &self.limits);
+                match which {
+                    Bound::Pitch => l.neck_pitch = d.neck_pitch,
+                    Bound::Roll => l.neck_roll = d.neck_roll,
+                    Bound::Yaw => l.neck_yaw = d.neck_yaw,
+                    Bound::Eyes => {
+                        l.version = d.version;
+                        l.vergence = d.vergence;
+                    }
+                }
+                ack([])
             }
             GazeCommand::Solve(target) | GazeCommand::Look(target) => {
                 let s = self
@@ -249,6 +304,7 @@ impl Module for GazeModule {
             );
         }
         head_model.limits.tilt = (s.eye_tilt_min, s.eye_tilt_max);
+        let limits = head_model.limits;
         let cameras = match &s.cameras_file {
             Some(path) => {
                 let text = std::fs::read_to_string(path).map_err(|e| GazeModuleError::Cameras {
@@ -275,6 +331,7 @@ impl Module for GazeModule {
         let torso_port = PortName::new(&s.torso)?;
         Ok(Self {
             head_model,
+            limits,
             cameras,
             head_in: ctx
                 .subscriber::<Joints>(head_port.as_str())?
@@ -335,6 +392,11 @@ impl Module for GazeModule {
             "get 3D proj (eye u v a b c d)",
             "get fixation",
             "look 3D (x y z)",
+            "look mono (eye u v z)",
+            "look stereo (uL vL uR vR)",
+            "bind pitch|roll|yaw min max",
+            "bind eyes ver",
+            "clear pitch|roll|yaw|eyes",
             "solve 3D (x y z)",
             "stop",
         ]

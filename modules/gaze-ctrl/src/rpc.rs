@@ -10,6 +10,9 @@
 //! | `get fixation` | `[ack] (x y z)` (the current fixation point) |
 //! | `look 3D (x y z)` | `[ack]`; the angles that fixate the point go out on `<name>/qd:o` |
 //! | `solve 3D (x y z)` | `[ack] (neck_pitch neck_roll neck_yaw tilt version vergence) error_m` (deg) or `[nack] ...` out of range |
+//! | `look mono (left\|right u v z)`, `look stereo (uL vL uR vR)` | as `look 3D`, at the back-projected or triangulated point |
+//! | `bind pitch\|roll\|yaw min max` (deg), `bind eyes ver` | `[ack]`: later `look`/`solve` keep that joint in range (eyes: version 0, vergence `ver`) |
+//! | `clear pitch\|roll\|yaw\|eyes` | `[ack]`: the range is the robot's again |
 //! | `stop` | `[ack]` |
 //!
 //! Words may be vocabs or strings (`[get]` or `get`). Anything else gets `[nack] "reason"`.
@@ -35,6 +38,29 @@ pub enum Frame {
     Head,
 }
 
+/// What `bind` and `clear` restrict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bound {
+    /// Neck pitch range.
+    Pitch,
+    /// Neck roll range.
+    Roll,
+    /// Neck yaw range.
+    Yaw,
+    /// Eyes: version held at 0 and vergence at a value (iKinGazeCtrl's `blockEyes`).
+    Eyes,
+}
+
+fn bound(v: Option<&Value>) -> Result<Bound, String> {
+    match word(v).as_deref() {
+        Some("pitch") => Ok(Bound::Pitch),
+        Some("roll") => Ok(Bound::Roll),
+        Some("yaw") => Ok(Bound::Yaw),
+        Some("eyes") => Ok(Bound::Eyes),
+        other => Err(format!("expected pitch, roll, yaw or eyes, got {other:?}")),
+    }
+}
+
 /// A parsed request.
 #[derive(Debug, Clone, PartialEq)]
 pub enum GazeCommand {
@@ -52,6 +78,14 @@ pub enum GazeCommand {
     Fixation,
     /// `look 3D (x y z)`.
     Look(Point3),
+    /// `look mono (eye u v z)`: look at the point seen at a pixel, at a depth.
+    LookMono(Eye, f64, f64, f64),
+    /// `look stereo (uL vL uR vR)`: look at the triangulated point.
+    LookStereo([f64; 4]),
+    /// `bind pitch|roll|yaw min max` (degrees) or `bind eyes ver`: restrict a gaze joint.
+    Bind(Bound, f64, f64),
+    /// `clear pitch|roll|yaw|eyes`: restore the joint's range.
+    Clear(Bound),
     /// `solve 3D (x y z)`.
     Solve(Point3),
     /// `stop`.
@@ -131,6 +165,29 @@ pub fn parse(cmd: &Bottle) -> Result<Option<GazeCommand>, String> {
         },
         (Some("get"), Some("fixation")) => GazeCommand::Fixation,
         (Some("look"), Some("3D")) => GazeCommand::Look(point(cmd.get(2))?),
+        (Some("look"), Some("mono")) => {
+            let l = list(cmd.get(2), "(left|right u v z)")?;
+            let n = numbers(&l, 1, 3)?;
+            GazeCommand::LookMono(eye(l.get(0))?, n[0], n[1], n[2])
+        }
+        (Some("look"), Some("stereo")) => {
+            let n = numbers(&list(cmd.get(2), "(uL vL uR vR)")?, 0, 4)?;
+            GazeCommand::LookStereo([n[0], n[1], n[2], n[3]])
+        }
+        (Some("bind"), _) => {
+            let which = bound(cmd.get(1))?;
+            let n = numbers(cmd, 2, if which == Bound::Eyes { 1 } else { 2 })?;
+            let (lo, hi) = if which == Bound::Eyes {
+                (n[0], n[0])
+            } else {
+                (n[0], n[1])
+            };
+            if lo > hi {
+                return Err("bind: min must not exceed max".into());
+            }
+            GazeCommand::Bind(which, lo, hi)
+        }
+        (Some("clear"), _) => GazeCommand::Clear(bound(cmd.get(1))?),
         (Some("solve"), Some("3D")) => GazeCommand::Solve(point(cmd.get(2))?),
         (Some("stop"), _) => GazeCommand::Stop,
         _ => return Ok(None),
@@ -172,6 +229,21 @@ mod tests {
             Ok(Some(GazeCommand::Look(Point3::new(-0.3, 0.0, 0.1))))
         );
         assert_eq!(p("help"), Ok(None));
+        assert_eq!(
+            p("look mono (right 10 20 0.5)"),
+            Ok(Some(GazeCommand::LookMono(Eye::Right, 10.0, 20.0, 0.5)))
+        );
+        assert_eq!(
+            p("bind pitch -10 5"),
+            Ok(Some(GazeCommand::Bind(Bound::Pitch, -10.0, 5.0)))
+        );
+        assert_eq!(
+            p("bind eyes 8"),
+            Ok(Some(GazeCommand::Bind(Bound::Eyes, 8.0, 8.0)))
+        );
+        assert_eq!(p("clear yaw"), Ok(Some(GazeCommand::Clear(Bound::Yaw))));
+        assert!(p("bind pitch 5 -10").is_err());
+        assert!(p("bind nose 1 2").is_err());
     }
 
     #[test]
