@@ -128,7 +128,7 @@ pub struct ReachabilityArgs {
     /// Overwrite the PNG if it exists.
     #[arg(long)]
     pub force: bool,
-    /// Accept a malformed XML file by keeping each <ManipulationObject> that parses on its
+    /// Accept a malformed XML file by keeping each `<ManipulationObject>` that parses on its
     /// own (GRASPA's reached_poses3.xml is truncated); the skipped ones are reported.
     #[arg(long)]
     pub lenient: bool,
