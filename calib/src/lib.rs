@@ -3,7 +3,8 @@
 //! Camera calibration as data: the intrinsics and distortion of each iCub eye (the defaults of
 //! icub-main's `icubEyes.ini`, shipped as RON in `calib/icub/`), and a reader for a robot's
 //! own `icubEyes.ini` (`[CAMERA_CALIBRATION_LEFT]` / `[CAMERA_CALIBRATION_RIGHT]` groups), so a
-//! real robot's calibration works as is.
+//! real robot's calibration works as is. [`Rectification`] turns two camera poses (the eye
+//! poses at capture time) into the rectified stereo geometry.
 //!
 //! ```
 //! use iolite_calib::{StereoIntrinsics, Resolution};
@@ -13,11 +14,13 @@
 //! ```
 
 mod ini;
+mod rectify;
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 pub use ini::parse_icub_eyes_ini;
+pub use rectify::{Rectification, Side};
 
 /// Pinhole intrinsics and radial-tangential distortion of one camera (OpenCV's k1 k2 p1 p2).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
