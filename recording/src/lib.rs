@@ -66,6 +66,7 @@
 mod data;
 mod frame;
 mod info;
+mod pfm;
 mod read;
 mod stamps;
 mod write;
@@ -73,6 +74,7 @@ mod write;
 pub use data::{Entry, Payload, parse_data};
 pub use frame::{Frame, FrameError, LoadError, PixelFormat};
 pub use info::{ImageFileFormat, Info, ParseError, PartKind, StampKind};
+pub use pfm::FloatImage;
 pub use read::{DATA_FILE, INFO_FILE, OpenError, Part, Recording, discover_parts, is_part_dir};
 pub use stamps::{latest_at_or_before, nearest};
 pub use write::{PartWriter, RecordingWriter, WriteError, create_root};
