@@ -14,3 +14,4 @@ mod issue_2_run;
 mod issue_3_gaze;
 mod issue_3_reachability;
 mod issue_3_solver;
+mod issue_4_sim;

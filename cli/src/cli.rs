@@ -26,6 +26,8 @@ pub enum Command {
     Run(RunArgs),
     /// Inverse kinematics of an iCub arm: one pose, or a batch (one JSON object per line).
     Ik(IkArgs),
+    /// Render a synthetic iCub recording (yarpdataplayer folder) with ground truth.
+    Sim(SimArgs),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -58,6 +60,20 @@ Differences from GRASPA's script: the orientation error uses the matrix product 
 (the script multiplies the matrices element-wise); the script's value is printed beside the
 real data for comparison. sin(angle) folds above 90 deg (GRASPA's definition, the default);
 --ori-metric angle uses the angle itself.";
+
+/// `iolite sim`
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// The scene: a RON file, or the name of a shipped scene (`isolated`, `clutter`).
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// The recording folder to create (it must not exist).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of frames (overrides the scene's).
+    #[arg(long)]
+    pub frames: Option<u32>,
+}
 
 /// `iolite ik`
 #[derive(Debug, Args)]

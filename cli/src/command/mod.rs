@@ -6,6 +6,7 @@ mod ik;
 mod port;
 mod reachability;
 mod run_app;
+mod sim;
 
 use std::process::ExitCode;
 
@@ -18,6 +19,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Port(cmd) => port::run(domain, cmd),
         Command::Run(args) => run_app::run(domain, &args),
         Command::Ik(args) => ik::run(&args),
+        Command::Sim(args) => sim::run(&args),
         Command::Reachability(args) => reachability::run(&args),
         Command::Bench(BenchCommand::Ports(args)) => bench_ports::run(domain, &args),
         Command::Bench(BenchCommand::Ik(args)) => bench_ik::run(&args),

@@ -1,0 +1,216 @@
+//! `iolite sim`: render a scene into a yarpdataplayer recording with ground truth.
+//!
+//! The output folder (which must not exist) holds four parts, as a real iCub recording made
+//! with yarpdatadumper would: `left` and `right` (`/icub/camcalib/left/out`,
+//! `/icub/camcalib/right/out`, PPM frames), `head` (`/icub/head/state:o`, 6 encoders in
+//! degrees) and `torso` (`/icub/torso/state:o`, yaw roll pitch in degrees), at 30 frames per
+//! second, the encoders stamped 2 ms before the images they were read for. Beside the parts,
+//! `ground_truth/` holds per frame:
+//! - `NNNNN_disparity.pfm`: the disparity of the left image in the rectified geometry of
+//!   that frame (`iolite_calib::Rectification` of the two eye poses), float32, `+inf` where
+//!   the ray meets nothing;
+//! - `NNNNN_labels.png`: the instance labels of the left camera image (8-bit, 0 = background
+//!   and table, object i = i + 1);
+//!
+//! and `objects.ron` (every object's name, label, pose in the root frame and, for
+//! superquadrics, the exact parameters), `frames.ron` (per frame the encoders, both camera
+//! poses and the rectification's focal length and baseline) and `scene.ron` (the scene).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context as _, bail};
+use iolite_calib::Rectification;
+use iolite_recording::{
+    FloatImage, Frame, ImageFileFormat, PartKind, PixelFormat, RecordingWriter,
+};
+use iolite_robots::math::pose_to_wire;
+use iolite_sim::{Eye, Geometry, Scene, StereoFrame, View, World, render_eye, render_frames};
+
+use crate::cli::SimArgs;
+
+/// The frame rate of the recordings, Hz.
+const FPS: f64 = 30.0;
+/// The stamp of frame 0 (seconds, an arbitrary fixed epoch so recordings are reproducible).
+const T0: f64 = 1_700_000_000.0;
+/// How long before an image its encoders are read, s.
+const ENCODER_LEAD: f64 = 0.002;
+
+/// Runs `iolite sim`.
+pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
+    let path = scene_path(&args.scene);
+    let scene = Scene::from_file(&path)?;
+    let base = path.parent().map(Path::to_owned).unwrap_or_default();
+    let mut scene = scene;
+    if let Some(n) = args.frames {
+        scene.frames = n;
+    }
+    let world = World::new(scene, &base)?;
+    let out = &args.out;
+    if out.exists() {
+        bail!(
+            "{} exists: iolite sim never writes into an existing folder",
+            out.display()
+        );
+    }
+    let frames_n = world.scene().frames;
+    let bar = indicatif::ProgressBar::new(u64::from(frames_n));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("rendering {bar:30} {pos}/{len} frames {elapsed}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let start = Instant::now();
+    let frames = render_frames(&world, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    let render_s = start.elapsed().as_secs_f64();
+    write_recording(&world, &frames, out)?;
+    eprintln!(
+        "rendered {} stereo frames of {} in {:.2} s ({:.3} s a frame on {} threads); wrote {}",
+        frames.len(),
+        path.display(),
+        render_s,
+        render_s / frames.len().max(1) as f64,
+        rayon::current_num_threads(),
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn frame_of(img: &iolite_sim::EyeImage) -> anyhow::Result<Frame> {
+    Ok(Frame::new(
+        img.width,
+        img.height,
+        PixelFormat::Rgb8,
+        img.rgb.clone(),
+    )?)
+}
+
+fn numbers(values: &[f64]) -> String {
+    values
+        .iter()
+        .map(|v| iolite_ports::Value::Float(*v))
+        .collect::<iolite_ports::Bottle>()
+        .to_string()
+}
+
+/// Writes the recording parts and the ground truth.
+fn write_recording(world: &World, frames: &[StereoFrame], out: &Path) -> anyhow::Result<()> {
+    let rec = RecordingWriter::create(out)?;
+    let ppm = PartKind::Image {
+        format: ImageFileFormat::Ppm,
+    };
+    let mut left = rec.create_part("left", "/icub/camcalib/left/out", ppm)?;
+    let mut right = rec.create_part("right", "/icub/camcalib/right/out", ppm)?;
+    let mut head = rec.create_part("head", "/icub/head/state:o", PartKind::Bottle)?;
+    let mut torso = rec.create_part("torso", "/icub/torso/state:o", PartKind::Bottle)?;
+    let gt = out.join("ground_truth");
+    std::fs::create_dir(&gt).with_context(|| format!("cannot create {}", gt.display()))?;
+    let mut frames_ron = String::from(
+        "// Per frame: encoders (deg), camera poses (x y z ax ay az theta, root frame),\n// rectified focal length (px) and baseline (m) of the ground-truth disparity.\n[\n",
+    );
+    for f in frames {
+        let t = T0 + f64::from(f.frame) / FPS;
+        let seq = i64::from(f.frame);
+        head.write_bottle(seq, t - ENCODER_LEAD, &numbers(&f.head_deg))?;
+        torso.write_bottle(seq, t - ENCODER_LEAD, &numbers(&f.torso_deg))?;
+        left.write_image(seq, t, &frame_of(&f.left)?)?;
+        right.write_image(seq, t, &frame_of(&f.right)?)?;
+        let cameras = world.views(&f.torso_deg, &f.head_deg)?;
+        let rect = Rectification::new(
+            &f.left_pose,
+            &f.right_pose,
+            &cameras.0.intrinsics,
+            &cameras.1.intrinsics,
+        )?;
+        let view = View {
+            intrinsics: rect.intrinsics,
+            pose: rect.left,
+        };
+        let rectified = render_eye(world, &view, Eye::Left, f.frame);
+        let disparity = FloatImage {
+            width: rectified.width,
+            height: rectified.height,
+            data: rectified
+                .depth
+                .iter()
+                .map(|z| {
+                    if z.is_finite() {
+                        rect.disparity_at_depth(f64::from(*z)) as f32
+                    } else {
+                        f32::INFINITY
+                    }
+                })
+                .collect(),
+        };
+        let name = |what: &str| gt.join(format!("{:05}_{what}", f.frame));
+        let file = std::fs::File::create_new(name("disparity.pfm"))?;
+        disparity.write_pfm(std::io::BufWriter::new(file))?;
+        let labels: Vec<u8> = f.left.labels.iter().map(|l| (*l).min(255) as u8).collect();
+        image::GrayImage::from_raw(f.left.width, f.left.height, labels)
+            .context("label image size")?
+            .save(name("labels.png"))?;
+        let _ = writeln!(
+            frames_ron,
+            "    (frame: {}, stamp: {t:.6}, torso_deg: {:?}, head_deg: {:?}, left: {:?}, right: {:?}, rect_focal: {}, rect_baseline: {}),",
+            f.frame,
+            f.torso_deg,
+            f.head_deg,
+            pose_to_wire(&f.left_pose),
+            pose_to_wire(&f.right_pose),
+            rect.intrinsics.fx,
+            rect.baseline
+        );
+    }
+    frames_ron.push_str("]\n");
+    for part in [left, right, head, torso] {
+        part.finish()?;
+    }
+    std::fs::write(gt.join("frames.ron"), frames_ron)?;
+    std::fs::write(gt.join("objects.ron"), objects_ron(world))?;
+    std::fs::write(gt.join("scene.ron"), world.scene().to_ron())?;
+    Ok(())
+}
+
+/// The objects' ground truth as RON text.
+fn objects_ron(world: &World) -> String {
+    let mut s = String::from(
+        "// Objects: label in the label images, pose in the root frame (x y z ax ay az theta),\n// superquadric parameters (semi-axes m, exponents e1 e2) where the shape is one.\n[\n",
+    );
+    for (i, o) in world.objects().iter().enumerate() {
+        let shape = match &o.geometry {
+            Geometry::Superquadric(sq) => format!(
+                "Superquadric(size: {:?}, exponents: {:?})",
+                sq.size, sq.exponents
+            ),
+            Geometry::Mesh(m) => format!("Mesh(triangles: {})", m.triangles().len()),
+        };
+        let _ = writeln!(
+            s,
+            "    (name: {:?}, label: {}, pose: {:?}, shape: {shape}),",
+            o.name,
+            i + 1,
+            pose_to_wire(&o.pose)
+        );
+    }
+    s.push_str("]\n");
+    s
+}
+
+/// The scene file: the path as given, or else a shipped scene of that name
+/// (`scripts/scenes/<name>.ron` of the source tree, e.g. `isolated`, `clutter`).
+fn scene_path(given: &Path) -> PathBuf {
+    if given.exists() {
+        return given.to_owned();
+    }
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scripts/scenes")
+        .join(given)
+        .with_extension("ron");
+    if shipped.is_file() {
+        shipped
+    } else {
+        given.to_owned()
+    }
+}
