@@ -152,3 +152,47 @@ fn ground_truth_disparity_agrees_with_the_table_plane() {
         "{equal} of {table} table pixels match; the rest are objects in front"
     );
 }
+
+#[test]
+fn graspa_layouts_render_their_objects() {
+    let tmp = tempfile::tempdir().unwrap();
+    for n in 0..3 {
+        let out = tmp.path().join(format!("layout{n}"));
+        let st = Command::new(bin("iolite"))
+            .args([
+                "sim",
+                "--graspa-layout",
+                &n.to_string(),
+                "--frames",
+                "1",
+                "--out",
+            ])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "layout {n}: {}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let labels = image::open(out.join("ground_truth/00000_labels.png"))
+            .unwrap()
+            .to_luma8();
+        let mut seen: Vec<u8> = labels.pixels().map(|p| p.0[0]).filter(|l| *l > 0).collect();
+        seen.sort_unstable();
+        seen.dedup();
+        assert!(seen.len() >= 3, "layout {n}: objects in view {seen:?}");
+        let objects = std::fs::read_to_string(out.join("ground_truth/objects.ron")).unwrap();
+        assert!(
+            objects.contains("mustard_bottle"),
+            "every layout has the mustard bottle"
+        );
+    }
+    let bad = Command::new(bin("iolite"))
+        .args(["sim", "--graspa-layout", "7", "--out"])
+        .arg(tmp.path().join("x"))
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("layouts 0, 1 and 2"));
+}

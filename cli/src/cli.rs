@@ -65,8 +65,12 @@ real data for comparison. sin(angle) folds above 90 deg (GRASPA's definition, th
 #[derive(Debug, Args)]
 pub struct SimArgs {
     /// The scene: a RON file, or the name of a shipped scene (`isolated`, `clutter`).
+    #[arg(long, conflicts_with = "graspa_layout")]
+    pub scene: Option<PathBuf>,
+    /// Build the scene from GRASPA layout 0, 1 or 2 instead (board in front of the robot at
+    /// the default pose of `iolite reachability`).
     #[arg(long)]
-    pub scene: PathBuf,
+    pub graspa_layout: Option<u32>,
     /// The recording folder to create (it must not exist).
     #[arg(long)]
     pub out: PathBuf,

@@ -27,7 +27,12 @@ use iolite_recording::{
     FloatImage, Frame, ImageFileFormat, PartKind, PixelFormat, RecordingWriter,
 };
 use iolite_robots::math::pose_to_wire;
-use iolite_sim::{Eye, Geometry, Scene, StereoFrame, View, World, render_eye, render_frames};
+use iolite_sim::{
+    Eye, Geometry, Object, Scene, Shape, StereoFrame, Texture, View, World, render_eye,
+    render_frames,
+};
+
+use crate::command::reachability::{Board, DEFAULT_BOARD, read_scene};
 
 use crate::cli::SimArgs;
 
@@ -40,10 +45,15 @@ const ENCODER_LEAD: f64 = 0.002;
 
 /// Runs `iolite sim`.
 pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
-    let path = scene_path(&args.scene);
-    let scene = Scene::from_file(&path)?;
+    let (mut scene, path) = match (&args.scene, args.graspa_layout) {
+        (Some(given), None) => {
+            let path = scene_path(given);
+            (Scene::from_file(&path)?, path)
+        }
+        (None, Some(n)) => graspa_scene(n)?,
+        _ => bail!("give either --scene FILE or --graspa-layout 0|1|2"),
+    };
     let base = path.parent().map(Path::to_owned).unwrap_or_default();
-    let mut scene = scene;
     if let Some(n) = args.frames {
         scene.frames = n;
     }
@@ -76,6 +86,111 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
         out.display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The shipped scenes folder of the source tree.
+fn scenes_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/scenes")
+}
+
+/// The scene of GRASPA layout `n` (`scripts/scenes/graspa/layout_N.xml`): the board (60 x 42
+/// cm, the region GRASPA scores) is placed at `iolite reachability`'s default board pose, so
+/// board x runs to the robot's right and board y away from it, 0.15 m below the root; each
+/// object is the YCB mesh of its name (`YcbMustardBottle` -> `objects/mustard_bottle/`) at its
+/// layout position and yaw, resting on the board (the simulator centres a mesh on its
+/// bounding box). The foam brick, whose mesh GRASPA does not ship, is a 5 x 7.5 x 5 cm
+/// rounded box. The eyes fixate the board centre. Returns the scene and a path inside the
+/// scenes folder (mesh paths are relative to it).
+fn graspa_scene(n: u32) -> anyhow::Result<(Scene, PathBuf)> {
+    let dir = scenes_dir();
+    let file = dir.join("graspa").join(format!("layout_{n}.xml"));
+    if n > 2 {
+        bail!("GRASPA has layouts 0, 1 and 2, not {n}");
+    }
+    let layout = read_scene(&file, false)?;
+    let board = Board::new(DEFAULT_BOARD);
+    let centre = board.point_to_root(&nalgebra::Vector3::new(-256.5, 180.5, 0.0));
+    let textures = [
+        Texture::Printed {
+            color: [0.92, 0.9, 0.85],
+            ink: [0.75, 0.1, 0.1],
+            cell: 0.008,
+        },
+        Texture::Fabric {
+            color: [0.2, 0.35, 0.8],
+            thread: 0.003,
+        },
+        Texture::Printed {
+            color: [0.95, 0.8, 0.1],
+            ink: [0.2, 0.2, 0.6],
+            cell: 0.01,
+        },
+        Texture::Fabric {
+            color: [0.8, 0.9, 0.2],
+            thread: 0.002,
+        },
+        Texture::Printed {
+            color: [0.3, 0.7, 0.3],
+            ink: [0.95, 0.95, 0.95],
+            cell: 0.006,
+        },
+        Texture::Wood {
+            color: [0.5, 0.3, 0.15],
+            ring: 0.006,
+        },
+    ];
+    let mut objects = Vec::new();
+    for (i, o) in layout
+        .objects
+        .iter()
+        .filter(|o| o.name.starts_with("Ycb"))
+        .enumerate()
+    {
+        let folder = snake_case(o.name.trim_start_matches("Ycb"));
+        let shape = if folder == "foam_brick" {
+            Shape::Superquadric {
+                size: [0.025, 0.0375, 0.025],
+                exponents: [0.2, 0.2],
+            }
+        } else {
+            Shape::Mesh {
+                file: PathBuf::from(format!("objects/{folder}/nontextured.stl")),
+                scale: 1.0,
+            }
+        };
+        let p = board.point_to_root(&o.position);
+        let yaw = o.rotation[(1, 0)].atan2(o.rotation[(0, 0)]).to_degrees() + board.yaw_deg;
+        objects.push(Object {
+            name: folder,
+            shape,
+            position: [p.x, p.y],
+            yaw_deg: yaw,
+            texture: textures[i % textures.len()].clone(),
+        });
+    }
+    if objects.is_empty() {
+        bail!("{} holds no Ycb object", file.display());
+    }
+    let mut scene = Scene::default();
+    scene.table.z = board.origin.z;
+    scene.table.center = [centre.x, centre.y];
+    scene.table.size = [0.42, 0.6];
+    scene.objects = objects;
+    scene.robot.fixate = Some([centre.x, centre.y, board.origin.z]);
+    scene.seed = u64::from(n) + 10;
+    Ok((scene, dir.join(format!("graspa_layout_{n}.ron"))))
+}
+
+/// `MustardBottle` -> `mustard_bottle`.
+fn snake_case(camel: &str) -> String {
+    let mut out = String::new();
+    for (i, c) in camel.chars().enumerate() {
+        if c.is_ascii_uppercase() && i > 0 {
+            out.push('_');
+        }
+        out.push(c.to_ascii_lowercase());
+    }
+    out
 }
 
 fn frame_of(img: &iolite_sim::EyeImage) -> anyhow::Result<Frame> {
@@ -204,10 +319,7 @@ fn scene_path(given: &Path) -> PathBuf {
     if given.exists() {
         return given.to_owned();
     }
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../scripts/scenes")
-        .join(given)
-        .with_extension("ron");
+    let shipped = scenes_dir().join(given).with_extension("ron");
     if shipped.is_file() {
         shipped
     } else {
