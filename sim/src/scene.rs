@@ -131,7 +131,8 @@ pub enum Shape {
         /// Exponents e1 (vertical) and e2 (horizontal), each in (0.1, 2].
         exponents: [f64; 2],
     },
-    /// A triangle mesh from an STL file; its lowest vertex rests on the table. A mesh whose
+    /// A triangle mesh from an STL file (binary or ASCII) or a Wavefront OBJ file (by its
+    /// `.obj` extension); its lowest vertex rests on the table. A mesh whose
     /// scaled extent is under 5 mm or over 2 m is accepted with a warning in the log (a
     /// wrong `scale`, most likely).
     Mesh {

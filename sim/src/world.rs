@@ -162,10 +162,18 @@ impl World {
                         path: path.clone(),
                         reason,
                     };
-                    let f = std::fs::File::open(&path).map_err(|e| bad(e.to_string()))?;
-                    let mut reader = std::io::BufReader::new(f);
-                    let raw =
-                        Mesh::from_stl(&mut reader, *scale).map_err(|e| bad(e.to_string()))?;
+                    let is_obj = path
+                        .extension()
+                        .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+                    let raw = if is_obj {
+                        let text =
+                            std::fs::read_to_string(&path).map_err(|e| bad(e.to_string()))?;
+                        Mesh::from_obj(&text, *scale)
+                    } else {
+                        let f = std::fs::File::open(&path).map_err(|e| bad(e.to_string()))?;
+                        Mesh::from_stl(&mut std::io::BufReader::new(f), *scale)
+                    }
+                    .map_err(|e| bad(e.to_string()))?;
                     let (lo, hi) = raw.bounds();
                     let offset = Vector3::new(-(lo.x + hi.x) / 2.0, -(lo.y + hi.y) / 2.0, -lo.z);
                     let mesh = raw.translated(&offset).map_err(|e| bad(e.to_string()))?;

@@ -19,6 +19,14 @@ pub enum MeshError {
     /// The STL data does not parse.
     #[error("not a readable STL file: {0}")]
     Stl(std::io::Error),
+    /// The OBJ text is malformed.
+    #[error("line {line} of the OBJ file: {reason}")]
+    Obj {
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
     /// The mesh has no triangles or a non-finite vertex.
     #[error("{0}")]
     Degenerate(&'static str),
@@ -99,6 +107,66 @@ impl Mesh {
         Self::new(vertices, triangles)
     }
 
+    /// A mesh from Wavefront OBJ text (`v x y z` vertices and `f` faces, polygons split into
+    /// triangle fans, `i/j/k` and negative indices accepted; other records ignored),
+    /// vertices scaled by `scale`.
+    ///
+    /// # Errors
+    /// [`MeshError::Obj`] naming the line of a malformed record, else as [`Mesh::new`].
+    pub fn from_obj(text: &str, scale: f64) -> Result<Self, MeshError> {
+        let mut vertices: Vec<Point3> = Vec::new();
+        let mut triangles = Vec::new();
+        for (i, raw) in text.lines().enumerate() {
+            let bad = |reason: &str| MeshError::Obj {
+                line: i + 1,
+                reason: reason.to_owned(),
+            };
+            let mut words = raw.split_whitespace();
+            match words.next() {
+                Some("v") => {
+                    let c: Vec<f64> = words
+                        .take(3)
+                        .map(str::parse)
+                        .collect::<Result<_, _>>()
+                        .map_err(|_| bad("a vertex needs 3 numbers"))?;
+                    let [x, y, z] = c[..] else {
+                        return Err(bad("a vertex needs 3 numbers"));
+                    };
+                    vertices.push(Point3::new(x, y, z) * scale);
+                }
+                Some("f") => {
+                    let n = vertices.len() as i64;
+                    let idx: Vec<u32> = words
+                        .map(|w| {
+                            let k: i64 = w
+                                .split('/')
+                                .next()
+                                .unwrap_or("")
+                                .parse()
+                                .map_err(|_| bad("bad face index"))?;
+                            let k = if k < 0 { n + k } else { k - 1 };
+                            u32::try_from(k)
+                                .ok()
+                                .filter(|k| i64::from(*k) < n)
+                                .ok_or_else(|| bad("face index out of range"))
+                        })
+                        .collect::<Result<_, _>>()?;
+                    if idx.len() < 3 {
+                        return Err(bad("a face needs 3 vertices"));
+                    }
+                    for k in 1..idx.len() - 1 {
+                        let t = [idx[0], idx[k], idx[k + 1]];
+                        if t[0] != t[1] && t[1] != t[2] && t[0] != t[2] {
+                            triangles.push(t);
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        Self::new(vertices, triangles)
+    }
+
     /// The vertices, object frame, m.
     pub fn vertices(&self) -> &[Point3] {
         &self.vertices
@@ -165,6 +233,43 @@ impl Mesh {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn obj_faces_become_triangles_like_the_same_cube() {
+        let mut text = String::from("# a cube of side 2\no cube\n");
+        for i in 0..8 {
+            let s = |b: usize| if i & b != 0 { 1.0 } else { -1.0 };
+            text.push_str(&format!("v {} {} {}\n", s(1), s(2), s(4)));
+        }
+        for q in [
+            [0, 1, 3, 2],
+            [4, 6, 7, 5],
+            [0, 4, 5, 1],
+            [2, 3, 7, 6],
+            [0, 2, 6, 4],
+        ] {
+            text.push_str(&format!(
+                "f {}/1 {}/1 {}/1 {}/1\n",
+                q[0] + 1,
+                q[1] + 1,
+                q[2] + 1,
+                q[3] + 1
+            ));
+        }
+        text.push_str("f -7 -3 -1 -5\n"); // the last face with negative indices: 1 5 7 3 (0-based)
+        let m = Mesh::from_obj(&text, 0.5).unwrap();
+        assert_eq!(m.triangles().len(), 12);
+        let (lo, hi) = m.bounds();
+        assert!((hi.x - 0.5).abs() < 1e-12 && (lo.z + 0.5).abs() < 1e-12);
+        assert!(matches!(
+            Mesh::from_obj("v 1 2\n", 1.0),
+            Err(MeshError::Obj { line: 1, .. })
+        ));
+        assert!(matches!(
+            Mesh::from_obj("v 0 0 0\nf 1 2 3\n", 1.0),
+            Err(MeshError::Obj { line: 2, .. })
+        ));
+    }
 
     /// A cube of side 2 centred at the origin.
     pub(crate) fn cube() -> Mesh {
