@@ -215,19 +215,7 @@ impl Frame {
     /// Reads and decodes an image file (see [`Frame::decode`]).
     pub fn read_file(path: impl AsRef<Path>) -> Result<Frame, LoadError> {
         let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|source| {
-            if source.kind() == io::ErrorKind::NotFound {
-                LoadError::Missing {
-                    path: path.to_path_buf(),
-                }
-            } else {
-                LoadError::Io {
-                    path: path.to_path_buf(),
-                    source,
-                }
-            }
-        })?;
-        Frame::decode(&bytes, path)
+        Frame::decode(&read_bytes(path)?, path)
     }
 
     /// Converts to an `image` crate image (`ImageRgb8` or `ImageLuma8`).
@@ -436,6 +424,22 @@ fn decode_pnm(bytes: &[u8]) -> Result<Frame, PnmError> {
         height,
         format,
         data: bytes[pos..pos + need].to_vec(),
+    })
+}
+
+/// The bytes of the file at `path`; a missing file is [`LoadError::Missing`].
+pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>, LoadError> {
+    std::fs::read(path).map_err(|source| {
+        if source.kind() == io::ErrorKind::NotFound {
+            LoadError::Missing {
+                path: path.to_path_buf(),
+            }
+        } else {
+            LoadError::Io {
+                path: path.to_path_buf(),
+                source,
+            }
+        }
     })
 }
 

@@ -4,7 +4,7 @@
 //! Layout: the text header `Pf\n<width> <height>\n<scale>\n`, a negative scale meaning
 //! little-endian, then the rows bottom to top.
 
-use std::io::{Read, Write};
+use std::io::Write;
 use std::path::Path;
 
 use crate::LoadError;
@@ -111,22 +111,7 @@ impl FloatImage {
     /// # Errors
     /// [`LoadError::Missing`] or [`LoadError::Io`] naming the file, or as [`FloatImage::decode_pfm`].
     pub fn read_pfm(path: &Path) -> Result<Self, LoadError> {
-        let mut bytes = Vec::new();
-        std::fs::File::open(path)
-            .and_then(|mut f| f.read_to_end(&mut bytes))
-            .map_err(|source| {
-                if source.kind() == std::io::ErrorKind::NotFound {
-                    LoadError::Missing {
-                        path: path.to_owned(),
-                    }
-                } else {
-                    LoadError::Io {
-                        path: path.to_owned(),
-                        source,
-                    }
-                }
-            })?;
-        Self::decode_pfm(&bytes, path)
+        Self::decode_pfm(&crate::frame::read_bytes(path)?, path)
     }
 }
 
