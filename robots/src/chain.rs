@@ -212,6 +212,16 @@ impl Chain {
                 .all(|(j, v)| *v >= j.min - slack && *v <= j.max + slack)
     }
 
+    /// A joint vector inside the limits: joint `i` is `min + u_i (max - min)` for the values
+    /// `u_i` in [0, 1] that `unit` returns in turn (e.g. a seeded random number generator's,
+    /// for uniformly random postures).
+    pub fn sample(&self, mut unit: impl FnMut() -> f64) -> Vec<f64> {
+        self.joints
+            .iter()
+            .map(|j| (j.min + unit().clamp(0.0, 1.0) * (j.max - j.min)).min(j.max))
+            .collect()
+    }
+
     /// Clamps a joint vector into the limits.
     pub fn clamp(&self, q: &mut [f64]) {
         for (j, v) in self.joints.iter().zip(q.iter_mut()) {

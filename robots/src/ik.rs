@@ -1358,11 +1358,7 @@ mod tests {
     }
 
     fn random_q(chain: &Chain, rng: &mut StdRng) -> Vec<f64> {
-        chain
-            .joints()
-            .iter()
-            .map(|j| j.min + rng.random::<f64>() * (j.max - j.min))
-            .collect()
+        chain.sample(|| rng.random::<f64>())
     }
 
     /// Checks a solution independently of the solver: FK, errors, limits.
@@ -1609,36 +1605,30 @@ mod tests {
         let mut rng = StdRng::seed_from_u64(6);
         let mut q0 = mid(&chain);
         q0[..3].copy_from_slice(&[0.3, 0.2, -0.2]);
-        let (mut with, mut without) = (0.0, 0.0);
-        for _ in 0..100 {
-            // Targets the arm reaches with the torso upright.
-            let mut q = random_q(&chain, &mut rng);
-            q[..3].fill(0.0);
-            let target = Target::Position(chain.fk(&q).unwrap().translation.vector);
-            let a = solve(&chain, &target, &q0, &plain).unwrap();
-            let b = solve(&chain, &target, &q0, &rested).unwrap();
-            check_reached(&chain, &target, &a, &plain);
-            check_reached(&chain, &target, &b, &rested);
-            without += a.q[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
-            with += b.q[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
-        }
+        // Summed torso norms (with the rest term, without) over 100 targets the arm reaches
+        // with the torso upright.
+        let mut torso_norms = |make: &dyn Fn(Pose) -> Target| {
+            let (mut with, mut without) = (0.0, 0.0);
+            for _ in 0..100 {
+                let mut q = random_q(&chain, &mut rng);
+                q[..3].fill(0.0);
+                let target = make(chain.fk(&q).unwrap());
+                let a = solve(&chain, &target, &q0, &plain).unwrap();
+                let b = solve(&chain, &target, &q0, &rested).unwrap();
+                check_reached(&chain, &target, &a, &plain);
+                check_reached(&chain, &target, &b, &rested);
+                without += a.q[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
+                with += b.q[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
+            }
+            (with, without)
+        };
+        let (with, without) = torso_norms(&|p| Target::Position(p.translation.vector));
         assert!(
             with < 0.02 * without,
             "torso norm {with} with rest vs {without} without"
         );
         // Full pose: 4 redundant joints, the torso goes most of the way.
-        let (mut with, mut without) = (0.0, 0.0);
-        for _ in 0..100 {
-            let mut q = random_q(&chain, &mut rng);
-            q[..3].fill(0.0);
-            let target = Target::Pose(chain.fk(&q).unwrap());
-            let a = solve(&chain, &target, &q0, &plain).unwrap();
-            let b = solve(&chain, &target, &q0, &rested).unwrap();
-            check_reached(&chain, &target, &a, &plain);
-            check_reached(&chain, &target, &b, &rested);
-            without += a.q[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
-            with += b.q[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
-        }
+        let (with, without) = torso_norms(&Target::Pose);
         assert!(
             with < 0.1 * without,
             "full pose: torso norm {with} with rest vs {without} without"

@@ -305,11 +305,7 @@ mod tests {
                 assert_eq!(urdf.len(), dh.len(), "{part} {version}");
                 let mut seed = 42;
                 for _ in 0..50 {
-                    let q: Vec<f64> = dh
-                        .joints()
-                        .iter()
-                        .map(|j| j.min + (j.max - j.min) * lcg(&mut seed))
-                        .collect();
+                    let q = dh.sample(|| lcg(&mut seed));
                     let a = dh.fk(&q).unwrap().to_homogeneous();
                     let b = urdf.fk(&q).unwrap().to_homogeneous();
                     assert!((a - b).abs().max() < 1e-9, "{part} {version}: {a} vs {b}");

@@ -252,11 +252,7 @@ pub fn run(args: &BenchIkArgs) -> anyhow::Result<ExitCode> {
 
 /// Joint values drawn uniformly within the limits.
 fn random_q(chain: &Chain, rng: &mut StdRng) -> Vec<f64> {
-    chain
-        .joints()
-        .iter()
-        .map(|j| j.min + rng.random::<f64>() * (j.max - j.min))
-        .collect()
+    chain.sample(|| rng.random::<f64>())
 }
 
 /// Whether `q` is within the limits and its FK (ours) meets both tolerances.

@@ -1,7 +1,9 @@
 //! The `data-player` module: a recording republished on its recorded ports, plus paired
 //! stereo frames, driven by yarpdataplayer's RPC words.
 
+use std::cell::RefCell;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use iolite_ports::{
@@ -13,7 +15,7 @@ use iolite_recording::{Frame, Part, PartKind, Recording};
 use serde::{Deserialize, Serialize};
 
 use crate::pairing::{PairingOptions, Unpaired, match_stereo};
-use crate::playback::{Playback, Status};
+use crate::playback::{Due, Playback, Status};
 
 /// The player's settings (`--key value` or a RON file with `--from`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -84,6 +86,9 @@ enum Output {
     Bottle(Publisher<BottleText>),
 }
 
+/// A decoded frame: its entry index and pixels.
+type Decoded = (usize, Rc<Frame>);
+
 /// A loaded recording with its ports.
 struct Loaded {
     root: PathBuf,
@@ -94,6 +99,9 @@ struct Loaded {
     right: Option<usize>,
     head: Option<usize>,
     torso: Option<usize>,
+    /// The last frame decoded for each part, so a frame that goes out both on its own port
+    /// and in a stereo frame is read from disk once.
+    decoded: RefCell<Vec<Option<Decoded>>>,
 }
 
 /// Counters shown by the `stats` word and in the log at the end.
@@ -165,6 +173,7 @@ impl PlayerModule {
                 self.settings.right
             );
         }
+        let n_parts = recording.parts.len();
         self.loaded = Some(Loaded {
             root: dir.to_owned(),
             recording,
@@ -174,16 +183,35 @@ impl PlayerModule {
             right,
             head,
             torso,
+            decoded: RefCell::new(vec![None; n_parts]),
         });
         Ok(())
     }
 
     /// Sends everything that is due now.
     fn send_due(&mut self, now: Instant) -> Result<(), PlayerError> {
-        let Some(loaded) = self.loaded.as_mut() else {
+        let due = match self.loaded.as_mut() {
+            Some(loaded) => loaded.playback.due(now),
+            None => return Ok(()),
+        };
+        self.send(&due)
+    }
+
+    /// Sends the next frame of the reference part, paused; false at the end.
+    fn step(&mut self) -> Result<bool, PlayerError> {
+        let due = match self.loaded.as_mut() {
+            Some(loaded) => loaded.playback.step(Instant::now()),
+            None => return Ok(false),
+        };
+        self.send(&due)?;
+        Ok(!due.is_empty())
+    }
+
+    /// Publishes the given entries, and a stereo frame for each left image.
+    fn send(&mut self, due: &[Due]) -> Result<(), PlayerError> {
+        let Some(loaded) = self.loaded.as_ref() else {
             return Ok(());
         };
-        let due = loaded.playback.due(now);
         for d in due {
             send_entry(loaded, d.part, d.entry, &mut self.stats)?;
             if Some(d.part) == loaded.left
@@ -193,23 +221,6 @@ impl PlayerModule {
             }
         }
         Ok(())
-    }
-
-    fn step(&mut self) -> Result<bool, PlayerError> {
-        let Some(loaded) = self.loaded.as_mut() else {
-            return Ok(false);
-        };
-        let due = loaded.playback.step(Instant::now());
-        let any = !due.is_empty();
-        for d in due {
-            send_entry(loaded, d.part, d.entry, &mut self.stats)?;
-            if Some(d.part) == loaded.left
-                && let Some(stereo) = &self.stereo
-            {
-                send_stereo(loaded, stereo, &self.settings, d.entry, &mut self.stats)?;
-            }
-        }
-        Ok(any)
     }
 }
 
@@ -270,12 +281,23 @@ fn image_info(frame: &Frame, stamp: f64) -> ImageInfo {
     ImageInfo::packed(frame.width, frame.height, format, stamp)
 }
 
-fn load_frame(part: &Part, entry: usize, stats: &mut Stats) -> Option<Frame> {
-    match part.load_image(entry) {
-        Ok(f) => Some(f),
+/// Frame `entry` of part `part`, decoded once however many times it is sent.
+fn load_frame(loaded: &Loaded, part: usize, entry: usize, stats: &mut Stats) -> Option<Rc<Frame>> {
+    if let Some((e, f)) = &loaded.decoded.borrow()[part]
+        && *e == entry
+    {
+        return Some(Rc::clone(f));
+    }
+    let p = &loaded.recording.parts[part];
+    match p.load_image(entry) {
+        Ok(f) => {
+            let f = Rc::new(f);
+            loaded.decoded.borrow_mut()[part] = Some((entry, Rc::clone(&f)));
+            Some(f)
+        }
         Err(e) => {
             stats.bad_files += 1;
-            log::error!("skipping frame {entry} of {}: {e}", part.name);
+            log::error!("skipping frame {entry} of {}: {e}", p.name);
             None
         }
     }
@@ -291,7 +313,7 @@ fn send_entry(
     let env = envelope(p, entry);
     match &loaded.outputs[part] {
         Output::Image(publisher) => {
-            let Some(frame) = load_frame(p, entry, stats) else {
+            let Some(frame) = load_frame(loaded, part, entry, stats) else {
                 return Ok(());
             };
             publisher.publish(
@@ -309,10 +331,6 @@ fn send_entry(
     }
     stats.sent += 1;
     Ok(())
-}
-
-fn encoder_stamps(loaded: &Loaded, part: Option<usize>) -> Option<Vec<f64>> {
-    part.map(|i| loaded.recording.parts[i].stamps())
 }
 
 fn encoders<const N: usize>(
@@ -351,13 +369,13 @@ fn send_stereo(
         max_pair_dt: settings.max_pair_dt,
         max_encoder_dt: settings.max_encoder_dt,
     };
-    let head_stamps = encoder_stamps(loaded, loaded.head);
-    let torso_stamps = encoder_stamps(loaded, loaded.torso);
+    // The stamps were collected once at load: nothing is allocated per frame.
+    let stamps = |part: Option<usize>| part.map(|i| loaded.playback.stamps(i));
     let m = match match_stereo(
         t,
-        &right.stamps(),
-        head_stamps.as_deref(),
-        torso_stamps.as_deref(),
+        loaded.playback.stamps(r),
+        stamps(loaded.head),
+        stamps(loaded.torso),
         options,
     ) {
         Ok(m) => m,
@@ -371,8 +389,8 @@ fn send_stereo(
         }
     };
     let (Some(lf), Some(rf)) = (
-        load_frame(left, left_entry, stats),
-        load_frame(right, m.right, stats),
+        load_frame(loaded, l, left_entry, stats),
+        load_frame(loaded, r, m.right, stats),
     ) else {
         return Ok(());
     };

@@ -74,6 +74,11 @@ impl Playback {
         }
     }
 
+    /// The recorded stamps of part `part` (empty for an unknown part), computed once at load.
+    pub fn stamps(&self, part: usize) -> &[f64] {
+        self.stamps.get(part).map_or(&[], Vec::as_slice)
+    }
+
     /// The status.
     pub fn status(&self) -> Status {
         self.status
