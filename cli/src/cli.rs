@@ -19,6 +19,9 @@ pub struct Cli {
 /// The verbs.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The IOL demo on a recording, with no robot (default: the `isolated` scene, rendered
+    /// deterministically into OUT/recording).
+    Demo(DemoArgs),
     /// Inspect and talk to ports, as the `yarp` companion does.
     #[command(subcommand)]
     Port(PortCommand),
@@ -60,6 +63,21 @@ Differences from GRASPA's script: the orientation error uses the matrix product 
 (the script multiplies the matrices element-wise); the script's value is printed beside the
 real data for comparison. sin(angle) folds above 90 deg (GRASPA's definition, the default);
 --ori-metric angle uses the angle itself.";
+
+/// `iolite demo`
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// The folder the demo writes into (it must not exist); default `iolite-demo`, or
+    /// `iolite-demo-2`, ... when that exists.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Play this yarpdataplayer recording instead of rendering one.
+    #[arg(long, conflicts_with = "scene")]
+    pub recording: Option<PathBuf>,
+    /// The shipped scene (or scene file) to render when no --recording is given.
+    #[arg(long, default_value = crate::command::demo::DEFAULT_SCENE)]
+    pub scene: String,
+}
 
 /// `iolite sim`
 #[derive(Debug, Args)]

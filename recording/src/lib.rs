@@ -77,4 +77,4 @@ pub use info::{ImageFileFormat, Info, ParseError, PartKind, StampKind};
 pub use pfm::FloatImage;
 pub use read::{DATA_FILE, INFO_FILE, OpenError, Part, Recording, discover_parts, is_part_dir};
 pub use stamps::{latest_at_or_before, nearest};
-pub use write::{PartWriter, RecordingWriter, WriteError, create_root};
+pub use write::{Clock, PartWriter, RecordingWriter, WriteError, create_root};

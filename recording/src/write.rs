@@ -162,6 +162,19 @@ pub struct PartWriter {
     images: u64,
     broken: bool,
     finished: bool,
+    clock: Clock,
+    last_stamp: Option<f64>,
+}
+
+/// The times a part's `info.log` gives for its connection and disconnection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Clock {
+    /// The wall clock when the part is created and finished (a live recording).
+    Wall,
+    /// A synthetic recording: connected at the given time, disconnected at the newest
+    /// message stamp written (or the connection time if none), so the same messages always
+    /// give the same files.
+    Synthetic(f64),
 }
 
 impl PartWriter {
@@ -176,6 +189,16 @@ impl PartWriter {
         dir: impl AsRef<Path>,
         port: &str,
         kind: PartKind,
+    ) -> Result<PartWriter, WriteError> {
+        Self::create_with_clock(dir, port, kind, Clock::Wall)
+    }
+
+    /// As [`PartWriter::create`], with the connection times of `clock`.
+    pub fn create_with_clock(
+        dir: impl AsRef<Path>,
+        port: &str,
+        kind: PartKind,
+        clock: Clock,
     ) -> Result<PartWriter, WriteError> {
         let dir = dir.as_ref();
         if port.is_empty() || port.chars().any(|c| c.is_whitespace() || c.is_control()) {
@@ -203,7 +226,11 @@ impl PartWriter {
             stamp: StampKind::Tx,
             ports: vec![port.to_owned()],
         };
-        info.write(&mut info_file, now())
+        let connected_at = match clock {
+            Clock::Wall => now(),
+            Clock::Synthetic(t) => t,
+        };
+        info.write(&mut info_file, connected_at)
             .map_err(io_error(&info_path))?;
         let data_path = dir.join(DATA_FILE);
         let data_file = create_new_file(&data_path)?;
@@ -220,6 +247,8 @@ impl PartWriter {
             images: 0,
             broken: false,
             finished: false,
+            clock,
+            last_stamp: None,
         })
     }
 
@@ -279,6 +308,7 @@ impl PartWriter {
             });
         }
         self.messages += 1;
+        self.last_stamp = Some(self.last_stamp.map_or(entry.stamp, |t| t.max(entry.stamp)));
         Ok(())
     }
 
@@ -352,7 +382,11 @@ impl PartWriter {
 
     fn disconnect(&mut self) -> Result<(), WriteError> {
         self.finished = true;
-        let mut line = port_line(now(), &self.port, false);
+        let at = match self.clock {
+            Clock::Wall => now(),
+            Clock::Synthetic(t) => self.last_stamp.unwrap_or(t),
+        };
+        let mut line = port_line(at, &self.port, false);
         line.push('\n');
         self.info_file
             .write_all(line.as_bytes())
@@ -361,7 +395,7 @@ impl PartWriter {
         self.data_file.flush().map_err(io_error(&self.data_path))
     }
 
-    /// Appends `[<now>] <port> [disconnected]` to `info.log` and flushes both files.
+    /// Appends `[<time>] <port> [disconnected]` (see [`Clock`]) to `info.log` and flushes both files.
     pub fn finish(mut self) -> Result<(), WriteError> {
         self.disconnect()
     }
@@ -381,6 +415,7 @@ impl Drop for PartWriter {
 #[derive(Debug, Clone)]
 pub struct RecordingWriter {
     root: PathBuf,
+    clock: Clock,
 }
 
 impl RecordingWriter {
@@ -388,9 +423,19 @@ impl RecordingWriter {
     /// ([`WriteError::AlreadyExists`]).
     pub fn create(root: impl AsRef<Path>) -> Result<RecordingWriter, WriteError> {
         let root = root.as_ref();
+        Self::create_with_clock(root, Clock::Wall)
+    }
+
+    /// As [`RecordingWriter::create`], its parts giving the connection times of `clock`.
+    pub fn create_with_clock(
+        root: impl AsRef<Path>,
+        clock: Clock,
+    ) -> Result<RecordingWriter, WriteError> {
+        let root = root.as_ref();
         create_new_dir(root)?;
         Ok(RecordingWriter {
             root: root.to_path_buf(),
+            clock,
         })
     }
 
@@ -418,7 +463,7 @@ impl RecordingWriter {
                 name: name.to_owned(),
             });
         }
-        PartWriter::create(self.root.join(relative), port, kind)
+        PartWriter::create_with_clock(self.root.join(relative), port, kind, self.clock)
     }
 }
 

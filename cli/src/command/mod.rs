@@ -2,8 +2,10 @@
 
 pub mod bench_ik;
 pub mod bench_ports;
+pub mod demo;
 mod ik;
 mod port;
+mod process;
 mod reachability;
 mod run_app;
 mod sim;
@@ -16,6 +18,7 @@ use crate::cli::{BenchCommand, Cli, Command};
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let domain = cli.domain.as_deref();
     match cli.command {
+        Command::Demo(args) => demo::run(domain, &args),
         Command::Port(cmd) => port::run(domain, cmd),
         Command::Run(args) => run_app::run(domain, &args),
         Command::Ik(args) => ik::run(&args),

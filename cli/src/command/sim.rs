@@ -24,7 +24,7 @@ use std::time::Instant;
 use anyhow::{Context as _, bail};
 use iolite_calib::Rectification;
 use iolite_recording::{
-    FloatImage, Frame, ImageFileFormat, PartKind, PixelFormat, RecordingWriter,
+    Clock, FloatImage, Frame, ImageFileFormat, PartKind, PixelFormat, RecordingWriter,
 };
 use iolite_robots::math::pose_to_wire;
 use iolite_sim::{
@@ -53,12 +53,25 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
         (None, Some(n)) => graspa_scene(n)?,
         _ => bail!("give either --scene FILE or --graspa-layout 0|1|2"),
     };
-    let base = path.parent().map(Path::to_owned).unwrap_or_default();
     if let Some(n) = args.frames {
         scene.frames = n;
     }
+    simulate(scene, &path, &args.out)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Renders the shipped scene `name` (`scripts/scenes/<name>.ron`) into the new recording
+/// folder `out`: deterministic, so the same scene always gives the same files.
+pub fn simulate_shipped(name: &str, out: &Path) -> anyhow::Result<()> {
+    let path = scene_path(Path::new(name));
+    simulate(Scene::from_file(&path)?, &path, out)
+}
+
+/// Renders `scene` (read from `path`, against which its mesh files are resolved) into the
+/// new recording folder `out`, with a progress bar and a summary line.
+fn simulate(scene: Scene, path: &Path, out: &Path) -> anyhow::Result<()> {
+    let base = path.parent().map(Path::to_owned).unwrap_or_default();
     let world = World::new(scene, &base)?;
-    let out = &args.out;
     if out.exists() {
         bail!(
             "{} exists: iolite sim never writes into an existing folder",
@@ -85,7 +98,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
         rayon::current_num_threads(),
         out.display()
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
 /// The shipped scenes folder of the source tree.
@@ -212,7 +225,8 @@ fn numbers(values: &[f64]) -> String {
 
 /// Writes the recording parts and the ground truth.
 fn write_recording(world: &World, frames: &[StereoFrame], out: &Path) -> anyhow::Result<()> {
-    let rec = RecordingWriter::create(out)?;
+    // Connected one frame before the first image: the same scene always gives the same files.
+    let rec = RecordingWriter::create_with_clock(out, Clock::Synthetic(T0 - 1.0 / FPS))?;
     let ppm = PartKind::Image {
         format: ImageFileFormat::Ppm,
     };

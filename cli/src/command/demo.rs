@@ -1,0 +1,246 @@
+//! `iolite demo`: the IOL pipeline on a recording, with no robot.
+//!
+//! With no `--recording`, the demo first renders its default recording, the shipped
+//! `isolated` scene (`scripts/scenes/isolated.ron`, five objects on a wooden table, 10 stereo
+//! frames), into `OUT/recording`: the renderer is deterministic, so every run replays the same
+//! images and encoders. The demo then starts `data-player` on the recording in a private
+//! domain (or the one given with `--domain`), reads the stereo frames it sends, and writes
+//! what each stage it runs produced into `OUT`:
+//!
+//! - `left.png`: the left image of the last stereo frame received;
+//! - `objects.png`: that image with the outlines of the recording's ground-truth instance
+//!   labels, one colour per object (recordings made by `iolite sim`).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, bail};
+use iolite_ports::{Context, Domain, ModuleName, RpcClient, Stereo};
+use iolite_recording::Recording;
+
+use crate::cli::DemoArgs;
+use crate::command::process::ModuleProcess;
+use crate::command::sim::simulate_shipped;
+
+/// The scene rendered when no recording is given.
+pub const DEFAULT_SCENE: &str = "isolated";
+
+/// How long the player may take to start and the stream to deliver its first frame.
+const START_TIMEOUT: Duration = Duration::from_secs(20);
+/// How long the stream may be silent once playing before the demo stops waiting.
+const FRAME_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// Outline colours of objects 1, 2, ... (label 0 is the background).
+const PALETTE: [[u8; 3]; 8] = [
+    [255, 60, 60],
+    [60, 220, 60],
+    [70, 120, 255],
+    [255, 210, 0],
+    [240, 70, 240],
+    [0, 230, 230],
+    [255, 140, 0],
+    [255, 255, 255],
+];
+
+/// Runs `iolite demo`.
+pub fn run(domain: Option<&str>, args: &DemoArgs) -> anyhow::Result<ExitCode> {
+    let out = match &args.out {
+        Some(dir) => dir.clone(),
+        None => first_free_folder(Path::new("iolite-demo")),
+    };
+    std::fs::create_dir_all(out.parent().unwrap_or(Path::new(".")))?;
+    std::fs::create_dir(&out).with_context(|| {
+        format!(
+            "cannot create {} (the demo never writes into an existing folder)",
+            out.display()
+        )
+    })?;
+    let recording = match &args.recording {
+        Some(dir) => dir.clone(),
+        None => {
+            let dir = out.join("recording");
+            simulate_shipped(&args.scene, &dir)?;
+            dir
+        }
+    };
+    let rec = Recording::open(&recording)?;
+    let (private, domain) = match domain {
+        Some(name) => (false, Domain::named(name)?),
+        None => (true, Domain::named(&format!("demo{}", std::process::id()))?),
+    };
+    let result = run_pipeline(&domain, &rec, &recording, &out);
+    if private {
+        // SAFETY: the domain is this run's own (named after its process id); the player has
+        // been stopped and every port of this process dropped when run_pipeline returned.
+        unsafe { domain.release() };
+    }
+    result?;
+    eprintln!("demo: wrote {}", out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `base`, or else `base-2`, `base-3`, ...: the first name that does not exist.
+fn first_free_folder(base: &Path) -> PathBuf {
+    let mut n = 1;
+    let mut candidate = base.to_owned();
+    while candidate.exists() {
+        n += 1;
+        candidate = PathBuf::from(format!("{}-{n}", base.display()));
+    }
+    candidate
+}
+
+/// Plays the recording through the modules and writes the stages' pictures.
+fn run_pipeline(
+    domain: &Domain,
+    rec: &Recording,
+    recording: &Path,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let ctx = Context::new(
+        ModuleName::new(&format!("/iolite/demo{}", std::process::id()))?,
+        domain.clone(),
+    )?;
+    let dir = recording.to_string_lossy().into_owned();
+    let mut player = ModuleProcess::new(
+        "data-player",
+        ["--dir", &dir, "--autoplay", "false"]
+            .map(String::from)
+            .to_vec(),
+    )?;
+    player.spawn(domain)?;
+    let ports = ["/yarpdataplayer/rpc:i", "/yarpdataplayer/stereo:o"].map(String::from);
+    if !player.wait_for_ports(&ctx, domain, &ports, START_TIMEOUT)? {
+        bail!("data-player did not start: {}", player.state);
+    }
+    let stereo = ctx
+        .subscriber::<Stereo>("/yarpdataplayer/stereo:o")?
+        .depth(4)
+        .create()?;
+    let rpc = RpcClient::open(ctx.node(), iolite_ports::PortName::new(&ports[0])?)?;
+    let reply = rpc.call_text("play", Duration::from_secs(2))?;
+    if !reply.contains("ok") {
+        bail!("data-player refused to play: {reply}");
+    }
+    let expected = rec.part("left").map_or(0, |p| p.len());
+    let mut received = 0usize;
+    let mut last = None;
+    let started = Instant::now();
+    loop {
+        let wait = if received == 0 {
+            START_TIMEOUT.saturating_sub(started.elapsed())
+        } else {
+            FRAME_TIMEOUT
+        };
+        match stereo.receive(Some(wait))? {
+            Some(m) => {
+                received += 1;
+                let header = *m.header();
+                last = Some((header, m.payload().to_vec()));
+                if received >= expected {
+                    break;
+                }
+            }
+            None if received == 0 => bail!("no stereo frame from data-player in {START_TIMEOUT:?}"),
+            None => break,
+        }
+    }
+    player.stop(Duration::from_secs(3));
+    let Some((header, payload)) = last else {
+        bail!("no stereo frame received");
+    };
+    eprintln!(
+        "demo: {received} of {expected} stereo frames received; last one seq {} at {:.3}, head {:?} deg, torso {:?} deg",
+        header.envelope.seq, header.envelope.stamp, header.head, header.torso
+    );
+    let left = header.left;
+    let width = left.width;
+    let height = left.height;
+    let rgb = payload
+        .get(..left.byte_len())
+        .context("stereo frame shorter than its left image")?
+        .to_vec();
+    let mut image = image::RgbImage::from_raw(width, height, rgb)
+        .context("left image size disagrees with its header")?;
+    image.save(out.join("left.png"))?;
+    let labels_file = recording
+        .join("ground_truth")
+        .join(format!("{:05}_labels.png", header.envelope.seq));
+    if labels_file.is_file() {
+        let labels = image::open(&labels_file)
+            .with_context(|| format!("cannot read {}", labels_file.display()))?
+            .into_luma8();
+        if labels.dimensions() != (width, height) {
+            bail!(
+                "{} is {:?}, the image {width}x{height}",
+                labels_file.display(),
+                labels.dimensions()
+            );
+        }
+        draw_outlines(&mut image, &labels);
+        image.save(out.join("objects.png"))?;
+    }
+    Ok(())
+}
+
+/// Paints the pixels of each labelled region that touch another label in its palette colour.
+fn draw_outlines(image: &mut image::RgbImage, labels: &image::GrayImage) {
+    let (w, h) = labels.dimensions();
+    for y in 0..h {
+        for x in 0..w {
+            let l = labels.get_pixel(x, y)[0];
+            if l == 0 {
+                continue;
+            }
+            let differs = |dx: i64, dy: i64| {
+                let (nx, ny) = (i64::from(x) + dx, i64::from(y) + dy);
+                nx < 0
+                    || ny < 0
+                    || nx >= i64::from(w)
+                    || ny >= i64::from(h)
+                    || labels.get_pixel(nx as u32, ny as u32)[0] != l
+            };
+            if differs(1, 0) || differs(-1, 0) || differs(0, 1) || differs(0, -1) {
+                let c = PALETTE[usize::from(l - 1) % PALETTE.len()];
+                image.put_pixel(x, y, image::Rgb(c));
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn outlines_trace_the_border_of_a_labelled_square() {
+        let mut labels = image::GrayImage::new(8, 8);
+        for y in 2..6 {
+            for x in 2..6 {
+                labels.put_pixel(x, y, image::Luma([1]));
+            }
+        }
+        let mut img = image::RgbImage::new(8, 8);
+        draw_outlines(&mut img, &labels);
+        let painted: Vec<(u32, u32)> = (0..8)
+            .flat_map(|y| (0..8).map(move |x| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y)[0] != 0)
+            .collect();
+        // The 12 border pixels of the 4x4 square, not its 4 inner ones nor the background.
+        assert_eq!(painted.len(), 12);
+        assert!(painted.iter().all(|&(x, y)| {
+            (2..6).contains(&x) && (2..6).contains(&y) && (x == 2 || x == 5 || y == 2 || y == 5)
+        }));
+    }
+
+    #[test]
+    fn free_folder_names_count_up() {
+        let dir = tempfile::tempdir().unwrap();
+        let base = dir.path().join("iolite-demo");
+        assert_eq!(first_free_folder(&base), base);
+        std::fs::create_dir(&base).unwrap();
+        let second = first_free_folder(&base);
+        assert_eq!(second, dir.path().join("iolite-demo-2"));
+    }
+}

@@ -1,0 +1,155 @@
+//! Module processes started by `iolite run` and `iolite demo`: found beside `iolite`,
+//! started in a domain, watched, and stopped with SIGTERM (SIGKILL when they do not end).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, bail};
+use iolite_ports::{Context, Domain};
+
+/// One module binary with its arguments, and its process while it runs.
+pub struct ModuleProcess {
+    exe: PathBuf,
+    args: Vec<String>,
+    child: Option<Child>,
+    /// What the process is doing, for status lines.
+    pub state: String,
+}
+
+impl ModuleProcess {
+    /// A module to start: `binary` is a path, a file beside this executable, or a name on
+    /// `PATH`.
+    pub fn new(binary: &str, args: Vec<String>) -> anyhow::Result<Self> {
+        Ok(ModuleProcess {
+            exe: find_binary(binary)?,
+            args,
+            child: None,
+            state: "not started".into(),
+        })
+    }
+
+    /// Starts the process in `domain`.
+    pub fn spawn(&mut self, domain: &Domain) -> anyhow::Result<()> {
+        let mut cmd = Command::new(&self.exe);
+        cmd.args(&self.args);
+        if let Some(d) = domain.name() {
+            cmd.env("IOLITE_DOMAIN", d);
+        }
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("cannot start {}", self.exe.display()))?;
+        self.state = format!("running (pid {})", child.id());
+        self.child = Some(child);
+        Ok(())
+    }
+
+    /// Whether the process was started and has not been seen to end.
+    pub fn is_running(&self) -> bool {
+        self.child.is_some()
+    }
+
+    /// The exit status if the process has ended since the last look (it is then no longer
+    /// running).
+    pub fn exited(&mut self) -> Option<ExitStatus> {
+        let status = self.child.as_mut()?.try_wait().ok()??;
+        self.child = None;
+        Some(status)
+    }
+
+    /// Stops the process: SIGTERM, so the module runs its interrupt and close, then SIGKILL
+    /// after `grace`.
+    pub fn stop(&mut self, grace: Duration) {
+        let Some(mut child) = self.child.take() else {
+            return;
+        };
+        if let Ok(pid) = i32::try_from(child.id()) {
+            // SAFETY: plain kill(2) on the pid of a child this process started and still owns.
+            unsafe { libc::kill(pid, libc::SIGTERM) };
+        }
+        let start = Instant::now();
+        loop {
+            match child.try_wait() {
+                Ok(Some(status)) => {
+                    self.state = format!("stopped ({status})");
+                    return;
+                }
+                Ok(None) if start.elapsed() < grace => {
+                    std::thread::sleep(Duration::from_millis(20))
+                }
+                _ => {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    self.state = "killed (did not stop on SIGTERM)".into();
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Waits until `ports` exist in `domain`; false (with the reason in [`Self::state`]) if
+    /// the process died or `wait` ran out.
+    pub fn wait_for_ports(
+        &mut self,
+        ctx: &Context,
+        domain: &Domain,
+        ports: &[String],
+        wait: Duration,
+    ) -> anyhow::Result<bool> {
+        let start = Instant::now();
+        loop {
+            let existing = domain.ports()?;
+            let missing: Vec<&String> = ports
+                .iter()
+                .filter(|w| !existing.iter().any(|p| &p.name == *w))
+                .collect();
+            if missing.is_empty() {
+                return Ok(true);
+            }
+            if let Some(status) = self.exited() {
+                self.state = format!("exited during start-up ({status})");
+                return Ok(false);
+            }
+            if start.elapsed() > wait {
+                self.state = format!("ports missing after {wait:?}: {missing:?}");
+                return Ok(false);
+            }
+            if ctx.node().wait(Duration::from_millis(50)).is_err() {
+                bail!("interrupted during start-up");
+            }
+        }
+    }
+}
+
+impl Drop for ModuleProcess {
+    fn drop(&mut self) {
+        self.stop(Duration::from_secs(3));
+    }
+}
+
+/// A module binary: a path, a file beside this executable, or a name on `PATH`.
+fn find_binary(name: &str) -> anyhow::Result<PathBuf> {
+    let path = Path::new(name);
+    if path.components().count() > 1 {
+        return Ok(path.to_owned());
+    }
+    if let Ok(exe) = std::env::current_exe()
+        && let Some(dir) = exe.parent()
+    {
+        let beside = dir.join(name);
+        if beside.is_file() {
+            return Ok(beside);
+        }
+    }
+    if let Some(paths) = std::env::var_os("PATH") {
+        for dir in std::env::split_paths(&paths) {
+            let candidate = dir.join(name);
+            if candidate.is_file() {
+                return Ok(candidate);
+            }
+        }
+    }
+    bail!(
+        "module binary {name:?} not found beside iolite or on PATH (build it with `cargo build --release --workspace`)"
+    )
+}
