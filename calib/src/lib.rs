@@ -1,10 +1,20 @@
 //! # iolite-calib
 //!
-//! Camera calibration as data: the intrinsics and distortion of each iCub eye (the defaults of
-//! icub-main's `icubEyes.ini`, shipped as RON in `calib/icub/`), and a reader for a robot's
-//! own `icubEyes.ini` (`[CAMERA_CALIBRATION_LEFT]` / `[CAMERA_CALIBRATION_RIGHT]` groups), so a
-//! real robot's calibration works as is. [`Rectification`] turns two camera poses (the eye
-//! poses at capture time) into the rectified stereo geometry.
+//! Camera calibration as data, and what SFM does with it:
+//!
+//! - [`Intrinsics`] of each iCub eye with OpenCV's radial-tangential distortion (the defaults of
+//!   icub-main's `icubEyes.ini`, shipped as RON in `calib/icub/`), and [`parse_icub_eyes_ini`]
+//!   for a robot's own `icubEyes.ini` (`[CAMERA_CALIBRATION_LEFT|RIGHT]`).
+//! - [`StereoExtrinsics`], SFM's right←left `HN` with the eye angles it was measured at, read
+//!   from `[STEREO_DISPARITY]` by [`parse_stereo_disparity_ini`] and carried along with the eye
+//!   encoders by [`StereoExtrinsics::hn_at`].
+//! - [`StereoCalibration`], both in one RON file (`from_ron`, `to_ron`, `from_icub_eyes_ini`).
+//! - [`Rectification`] of two camera poses (the eye poses at capture time) into the rectified
+//!   stereo geometry; [`RectifyMap`] turns it into per-pixel lookup tables that rectify a gray
+//!   or RGB frame in a fixed-point loop, and [`RectifyCache`] keeps the maps of both eyes
+//!   until the eyes move relative to each other.
+//!
+//! The crate has no features.
 //!
 //! ```
 //! use iolite_calib::{StereoIntrinsics, Resolution};
@@ -13,14 +23,21 @@
 //! assert_eq!(uv, (eyes.left.cx, eyes.left.cy)); // the optical axis hits the principal point
 //! ```
 
+mod calibration;
+mod distortion;
+mod extrinsics;
 mod ini;
 mod rectify;
+mod rectify_map;
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-pub use ini::parse_icub_eyes_ini;
+pub use calibration::StereoCalibration;
+pub use extrinsics::{RIGIDITY_TOLERANCE, StereoExtrinsics};
+pub use ini::{parse_icub_eyes_ini, parse_stereo_disparity_ini};
 pub use rectify::{Rectification, Side};
+pub use rectify_map::{RectifyCache, RectifyMap, RemapError};
 
 /// Pinhole intrinsics and radial-tangential distortion of one camera (OpenCV's k1 k2 p1 p2).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -124,13 +141,18 @@ impl StereoIntrinsics {
     /// # Errors
     /// [`CalibError::Syntax`] with line and column, or [`CalibError::Invalid`].
     pub fn from_ron(text: &str) -> Result<Self, CalibError> {
-        let s: Self = ron::from_str(text).map_err(|e| CalibError::Syntax {
-            line: e.span.start.line,
-            message: format!("{}:{}", e.span.start.col, e.code),
-        })?;
+        let s: Self = ron::from_str(text).map_err(ron_error)?;
         s.left.validate()?;
         s.right.validate()?;
         Ok(s)
+    }
+}
+
+/// A RON error as [`CalibError::Syntax`], with line, column and what is wrong.
+fn ron_error(e: ron::error::SpannedError) -> CalibError {
+    CalibError::Syntax {
+        line: e.span.start.line,
+        message: format!("{}:{}", e.span.start.col, e.code),
     }
 }
 

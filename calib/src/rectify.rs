@@ -25,12 +25,25 @@ pub struct Rectification {
 }
 
 /// Which camera of a pair.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Side {
     /// The left camera.
     Left,
     /// The right camera.
     Right,
+}
+
+impl Side {
+    /// Both sides, left first.
+    pub const BOTH: [Side; 2] = [Side::Left, Side::Right];
+
+    /// 0 for the left camera, 1 for the right.
+    pub(crate) fn index(self) -> usize {
+        match self {
+            Side::Left => 0,
+            Side::Right => 1,
+        }
+    }
 }
 
 impl Rectification {
@@ -108,16 +121,35 @@ impl Rectification {
     }
 
     /// The pixel of the original (unrectified) image of `side` that rectified pixel (u, v)
-    /// samples; `None` when it falls behind the original camera.
+    /// samples, ignoring distortion; `None` when it falls behind the original camera.
+    /// [`crate::RectifyMap`] tabulates this for every pixel (and can apply the distortion).
     pub fn source_pixel(&self, side: Side, u: f64, v: f64) -> Option<(f64, f64)> {
-        let (rect, i) = match side {
-            Side::Left => (&self.left, 0),
-            Side::Right => (&self.right, 1),
-        };
         let ray = self.intrinsics.back_project(u, v, 1.0)?;
-        let world = rect.rotation * ray.coords;
-        let local = self.poses[i].rotation.inverse() * world;
-        self.originals[i].project(&Point3::from(local))
+        let local = self.camera_from_rectified(side) * ray.coords;
+        self.original(side).project(&Point3::from(local))
+    }
+
+    /// The intrinsics of `side`'s original (unrectified) camera.
+    pub fn original(&self, side: Side) -> &Intrinsics {
+        &self.originals[side.index()]
+    }
+
+    /// The pose of `side`'s original camera (camera → root), as given to
+    /// [`Rectification::new`].
+    pub fn camera_pose(&self, side: Side) -> &Isometry3<f64> {
+        &self.poses[side.index()]
+    }
+
+    /// The rotation from `side`'s rectified frame to its original camera frame (a direction in
+    /// rectified coordinates times this is the same direction in camera coordinates). Together
+    /// with the intrinsics it fixes the rectification map: it does not change when the head
+    /// moves both cameras rigidly, only when the eyes turn relative to each other.
+    pub fn camera_from_rectified(&self, side: Side) -> UnitQuaternion<f64> {
+        let rect = match side {
+            Side::Left => &self.left,
+            Side::Right => &self.right,
+        };
+        self.poses[side.index()].rotation.inverse() * rect.rotation
     }
 
     /// The rectified pixel of a root-frame point in `side`'s rectified image.

@@ -29,6 +29,10 @@ pub enum Command {
     Run(RunArgs),
     /// Inverse kinematics of an iCub arm: one pose, or a batch (one JSON object per line).
     Ik(IkArgs),
+    /// Disparity of a rectified stereo pair (PFM, float32, invalid +inf), with sfm's matcher.
+    Disparity(DisparityArgs),
+    /// Bad-pixel rates and throughput of sfm's matcher on a Middlebury 2003 style dataset.
+    EvalStereo(EvalStereoArgs),
     /// Render a synthetic iCub recording (yarpdataplayer folder) with ground truth.
     Sim(SimArgs),
     /// Benchmarks.
@@ -77,6 +81,55 @@ pub struct DemoArgs {
     /// The shipped scene (or scene file) to render when no --recording is given.
     #[arg(long, default_value = crate::command::demo::DEFAULT_SCENE)]
     pub scene: String,
+}
+
+/// Settings of sfm's stereo matcher shared by the stereo commands.
+#[derive(Debug, Args)]
+pub struct MatcherArgs {
+    /// Disparities searched: 0..N.
+    #[arg(long, default_value_t = 64)]
+    pub max_disp: usize,
+    /// Fill invalid pixels from the background side of each row (off: invalid stays +inf).
+    #[arg(long)]
+    pub fill: bool,
+}
+
+/// `iolite disparity`
+#[derive(Debug, Args)]
+pub struct DisparityArgs {
+    /// The rectified left image (PNG, PPM, ...; colour is turned to grey).
+    #[arg(long)]
+    pub left: PathBuf,
+    /// The rectified right image.
+    #[arg(long)]
+    pub right: PathBuf,
+    /// Matcher settings.
+    #[command(flatten)]
+    pub matcher: MatcherArgs,
+    /// The disparity of the left image to write (PFM; it must not exist).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write an 8-bit PNG view (d * 255 / max-disp, invalid black).
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+}
+
+/// `iolite eval-stereo`
+#[derive(Debug, Args)]
+pub struct EvalStereoArgs {
+    /// A folder of pairs, each a sub-folder with im2.png (left), im6.png (right) and
+    /// disp2.png (left ground truth x 4, 0 unknown), e.g. ../shared/data/stereo/middlebury.
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// Matcher settings (without --fill both the plain and the filled variant are scored).
+    #[command(flatten)]
+    pub matcher: MatcherArgs,
+    /// Timed runs per pair (the median is printed).
+    #[arg(long, default_value_t = 7)]
+    pub repeat: usize,
+    /// Write every disparity as PFM and PNG into this folder.
+    #[arg(long)]
+    pub save_dir: Option<PathBuf>,
 }
 
 /// `iolite sim`

@@ -9,6 +9,7 @@ mod process;
 mod reachability;
 mod run_app;
 mod sim;
+mod stereo;
 
 use std::process::ExitCode;
 
@@ -22,6 +23,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Port(cmd) => port::run(domain, cmd),
         Command::Run(args) => run_app::run(domain, &args),
         Command::Ik(args) => ik::run(&args),
+        Command::Disparity(args) => stereo::disparity(&args),
+        Command::EvalStereo(args) => stereo::eval(&args),
         Command::Sim(args) => sim::run(&args),
         Command::Reachability(args) => reachability::run(&args),
         Command::Bench(BenchCommand::Ports(args)) => bench_ports::run(domain, &args),
