@@ -11,27 +11,7 @@ use iolite_recording::{FloatImage, Recording};
 use iolite_robots::math::{Point3, Vector3};
 use iolite_robots::{Head, Version};
 
-use crate::util::{Proc, bin, domain, iolite, rpc, wait_for_port};
-
-fn simulate(out: &Path, frames: u32) {
-    let st = Command::new(bin("iolite"))
-        .args([
-            "sim",
-            "--scene",
-            "isolated",
-            "--frames",
-            &frames.to_string(),
-            "--out",
-        ])
-        .arg(out)
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "iolite sim: {}",
-        String::from_utf8_lossy(&st.stderr)
-    );
-}
+use crate::util::{Proc, bin, domain, iolite, rpc, simulate, wait_for_port};
 
 /// The encoders recorded for frame `i`: (torso yaw roll pitch, head 6), degrees.
 fn encoders(rec: &Recording, i: usize) -> ([f64; 3], [f64; 6]) {

@@ -15,3 +15,4 @@ mod issue_3_gaze;
 mod issue_3_reachability;
 mod issue_3_solver;
 mod issue_4_sim;
+mod issue_5_sfm;

@@ -1,7 +1,7 @@
 //! Helpers for the system tests: real binaries, one isolated domain per test, no leftovers.
 
 use std::io::{BufRead, BufReader, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Output, Stdio};
 use std::sync::mpsc::{Receiver, channel};
 use std::time::{Duration, Instant};
@@ -214,4 +214,25 @@ pub fn eventually(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
         assert!(start.elapsed() < timeout, "timed out waiting for: {what}");
         std::thread::sleep(Duration::from_millis(25));
     }
+}
+
+/// Renders `frames` frames of the shipped `isolated` scene into the new folder `out`.
+pub fn simulate(out: &Path, frames: u32) {
+    let st = Command::new(bin("iolite"))
+        .args([
+            "sim",
+            "--scene",
+            "isolated",
+            "--frames",
+            &frames.to_string(),
+            "--out",
+        ])
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "iolite sim: {}",
+        String::from_utf8_lossy(&st.stderr)
+    );
 }

@@ -131,7 +131,7 @@ fn graspa_scene(n: u32) -> anyhow::Result<(Scene, PathBuf)> {
         },
         Texture::Fabric {
             color: [0.2, 0.35, 0.8],
-            thread: 0.003,
+            thread: 0.005,
         },
         Texture::Printed {
             color: [0.95, 0.8, 0.1],
@@ -140,7 +140,7 @@ fn graspa_scene(n: u32) -> anyhow::Result<(Scene, PathBuf)> {
         },
         Texture::Fabric {
             color: [0.8, 0.9, 0.2],
-            thread: 0.002,
+            thread: 0.005,
         },
         Texture::Printed {
             color: [0.3, 0.7, 0.3],

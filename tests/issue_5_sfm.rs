@@ -1,0 +1,279 @@
+//! Issue 5: `sfm` on a simulated recording: its disparity and 3D points against the
+//! renderer's ground truth, its RPC words, and a pair taken too far apart dropped and counted.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use iolite_calib::{Rectification, Resolution, Side, StereoIntrinsics};
+use iolite_ports::{Domain, Image, PortName, Subscriber, SubscriberBuilder};
+use iolite_recording::{FloatImage, Recording};
+use iolite_robots::math::Point3;
+use iolite_robots::{Head, Version};
+
+use crate::util::{Proc, domain, rpc, simulate, wait_for_port};
+
+/// The encoders recorded for frame `i`: (torso yaw roll pitch, head 6), degrees.
+fn encoders(rec: &Recording, i: usize) -> ([f64; 3], [f64; 6]) {
+    let values = |port: &str| -> Vec<f64> {
+        rec.find_by_port(port).unwrap().entries[i]
+            .bottle()
+            .unwrap()
+            .split_whitespace()
+            .map(|w| w.parse().unwrap())
+            .collect()
+    };
+    (
+        values("/icub/torso/state:o").try_into().unwrap(),
+        values("/icub/head/state:o").try_into().unwrap(),
+    )
+}
+
+/// The rectification of frame `i`, rebuilt from its recorded encoders.
+fn rectification(rec: &Recording, i: usize) -> Rectification {
+    let (torso, head) = encoders(rec, i);
+    let (l, r) = Head::icub(Version::default())
+        .unwrap()
+        .eye_poses(&torso, &head)
+        .unwrap();
+    let cams = StereoIntrinsics::icub(Resolution::Qvga);
+    Rectification::new(&l, &r, &cams.left, &cams.right).unwrap()
+}
+
+/// Numbers of an RPC reply.
+fn numbers(reply: &str) -> Vec<f64> {
+    reply
+        .split_whitespace()
+        .map(|w| w.parse().unwrap_or_else(|_| panic!("{w:?} in {reply:?}")))
+        .collect()
+}
+
+/// Starts a player (paused) and sfm on `dir`, waits for both.
+fn start(d: &str, dir: &Path, player_args: &[&str]) -> (Proc, Proc) {
+    let sfm = Proc::start("sfm", d, &["--name", "/sfmt", "--stereo", "/sfp/stereo:o"]);
+    let mut args = vec![
+        "--name",
+        "/sfp",
+        "--dir",
+        dir.to_str().unwrap(),
+        "--autoplay",
+        "false",
+    ];
+    args.extend_from_slice(player_args);
+    let player = Proc::start("data-player", d, &args);
+    wait_for_port(d, "/sfmt/rpc", Duration::from_secs(20));
+    wait_for_port(d, "/sfp/rpc:i", Duration::from_secs(20));
+    (sfm, player)
+}
+
+/// Steps the player once and returns the next disparity image sfm publishes.
+fn step_and_read(d: &str, reader: &Subscriber<Image>) -> (u64, FloatImage) {
+    assert_eq!(rpc(d, "/sfp/rpc:i", &["step"]), "[ok]");
+    let start = Instant::now();
+    loop {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "no disparity from sfm"
+        );
+        if let Some(m) = reader.receive(Some(Duration::from_secs(1))).unwrap() {
+            let info = m.header().info();
+            let data = m
+                .payload()
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+            let img = FloatImage {
+                width: info.width,
+                height: info.height,
+                data,
+            };
+            return (m.envelope().seq, img);
+        }
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn sfm_depth_and_points_match_the_ground_truth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("rec");
+    simulate(&out, 2);
+    let rec = Recording::open(&out).unwrap();
+    let d = domain("sfm");
+    let (_sfm, _player) = start(&d, &out, &[]);
+    let dom = Domain::named(&d).unwrap();
+    let node = dom.node("sfm-test").unwrap();
+    let reader = SubscriberBuilder::<Image>::new(&node, PortName::new("/sfmt/disp:o").unwrap())
+        .depth(4)
+        .create()
+        .unwrap();
+    let (seq, disp) = step_and_read(&d, &reader);
+    let frame = seq as usize;
+    let gt =
+        FloatImage::read_pfm(&out.join(format!("ground_truth/{frame:05}_disparity.pfm"))).unwrap();
+    let labels = image::open(out.join(format!("ground_truth/{frame:05}_labels.png")))
+        .unwrap()
+        .into_luma8();
+    assert_eq!((disp.width, disp.height), (gt.width, gt.height));
+    let rect = rectification(&rec, frame);
+    // Depth error of every valid pixel, and the valid share of the pixels on objects (label of
+    // the original left pixel each rectified pixel samples).
+    let (mut errors, mut on_objects, mut valid_on_objects) = (Vec::new(), 0usize, 0usize);
+    for v in 0..disp.height as usize {
+        for u in 0..disp.width as usize {
+            let (ours, truth) = (disp.data[v * 320 + u], gt.data[v * 320 + u]);
+            if !truth.is_finite() {
+                continue;
+            }
+            if ours.is_finite() {
+                let z = |d: f32| rect.depth_of_disparity(f64::from(d));
+                errors.push((z(ours) - z(truth)).abs());
+            }
+            let Some((su, sv)) = rect.source_pixel(Side::Left, u as f64, v as f64) else {
+                continue;
+            };
+            let (su, sv) = (su.round(), sv.round());
+            if (0.0..320.0).contains(&su)
+                && (0.0..240.0).contains(&sv)
+                && labels.get_pixel(su as u32, sv as u32)[0] > 0
+            {
+                on_objects += 1;
+                valid_on_objects += usize::from(ours.is_finite());
+            }
+        }
+    }
+    let median_error = median(errors.clone());
+    let valid_share = valid_on_objects as f64 / on_objects as f64;
+    let within_1cm = errors.iter().filter(|e| **e < 0.01).count() as f64 / errors.len() as f64;
+    eprintln!(
+        "sfm on isolated frame {frame}: median depth error {:.2} mm over {} valid pixels, {:.1}% within 1 cm; {:.1}% of {on_objects} object pixels valid",
+        median_error * 1e3,
+        errors.len(),
+        100.0 * within_1cm,
+        100.0 * valid_share
+    );
+    assert!(median_error < 0.002, "median depth error {median_error} m");
+    assert!(within_1cm > 0.95, "{within_1cm} of the pixels within 1 cm");
+    assert!(
+        valid_share > 0.80,
+        "{valid_share} of the object pixels valid"
+    );
+
+    // RPC: the root point of an object's centre pixel lies on the ground-truth surface.
+    let (mut su, mut sv, mut n) = (0u64, 0u64, 0u64);
+    for (x, y, l) in labels.enumerate_pixels() {
+        if l[0] == 1 {
+            (su, sv, n) = (su + u64::from(x), sv + u64::from(y), n + 1);
+        }
+    }
+    assert!(n > 100, "the first object is in view");
+    let (cu, cv) = (su / n, sv / n);
+    let (cus, cvs) = (cu.to_string(), cv.to_string());
+    let p = numbers(&rpc(&d, "/sfmt/rpc", &["Root", &cus, &cvs]));
+    let p = Point3::new(p[0], p[1], p[2]);
+    // The ground truth at the same pixel: its rectified pixel and true disparity.
+    let ray = {
+        let k = &StereoIntrinsics::icub(Resolution::Qvga).left;
+        let cam = rect.camera_pose(Side::Left);
+        let dir = cam.rotation
+            * nalgebra::Vector3::new((cu as f64 - k.cx) / k.fx, (cv as f64 - k.cy) / k.fy, 1.0);
+        cam.translation.vector + dir
+    };
+    let (ur, vr) = rect.project(Side::Left, &Point3::from(ray)).unwrap();
+    let g = f64::from(gt.data[vr.round() as usize * 320 + ur.round() as usize]);
+    let depth = rect.depth_of_disparity(g);
+    let local = rect.left.inverse_transform_point(&p);
+    assert!(
+        (local.z - depth).abs() < 0.005,
+        "Root {cu} {cv}: depth {} m, ground truth {depth} m",
+        local.z
+    );
+    // cart2stereo projects it back onto the queried pixel.
+    let (px, py, pz) = (p.x.to_string(), p.y.to_string(), p.z.to_string());
+    let uv = numbers(&rpc(&d, "/sfmt/rpc", &["cart2stereo", &px, &py, &pz]));
+    assert!(
+        (uv[0] - cu as f64).abs() < 1.0 && (uv[1] - cv as f64).abs() < 1.0,
+        "cart2stereo -> {uv:?}, queried {cu} {cv}"
+    );
+    // Flood3D grows over the object; an invalid seed is refused at once.
+    let flood = numbers(&rpc(&d, "/sfmt/rpc", &["Flood3D", &cus, &cvs, "0.004"]));
+    assert_eq!(flood.len() % 5, 0);
+    let region: Vec<(u32, u32)> = flood
+        .chunks_exact(5)
+        .map(|c| (c[0] as u32, c[1] as u32))
+        .collect();
+    let on_label = region
+        .iter()
+        .filter(|(x, y)| labels.get_pixel(*x, *y)[0] == 1)
+        .count();
+    assert!(region.len() > 50, "{} pixels flooded", region.len());
+    assert!(
+        on_label as f64 > 0.9 * region.len() as f64,
+        "{on_label} of {} flooded pixels on the object",
+        region.len()
+    );
+    let start = Instant::now();
+    let refused = rpc(&d, "/sfmt/rpc", &["Flood3D", "-5", "3"]);
+    assert!(refused.starts_with("NACK"), "{refused}");
+    assert!(start.elapsed() < Duration::from_secs(5));
+    // Outside the image: SFM's invalid point.
+    assert_eq!(
+        numbers(&rpc(&d, "/sfmt/rpc", &["Root", "1000", "5"])),
+        vec![0.0; 3]
+    );
+    // Malformed requests get NACK and the module keeps serving.
+    assert!(rpc(&d, "/sfmt/rpc", &["Rect", "0", "0", "4", "4", "0"]).starts_with("NACK"));
+    assert!(rpc(&d, "/sfmt/rpc", &["Point", "x", "y"]).starts_with("NACK"));
+    assert_eq!(
+        numbers(&rpc(&d, "/sfmt/rpc", &["Rect", "150", "110", "3", "2"])).len(),
+        18
+    );
+    assert_eq!(rpc(&d, "/sfmt/rpc", &["setNumDisp", "64"]), "ACK");
+    assert!(rpc(&d, "/sfmt/rpc", &["stats"]).contains("(frames 1)"));
+}
+
+#[test]
+fn a_pair_taken_too_far_apart_is_dropped_and_counted() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("rec");
+    simulate(&out, 2);
+    // Move the right image of frame 1 20 ms later (the player still pairs it: 50 ms allowed).
+    let data = out.join("right/data.log");
+    let text = std::fs::read_to_string(&data).unwrap();
+    let moved: Vec<String> = text
+        .lines()
+        .map(|line| {
+            let mut w: Vec<String> = line.split_whitespace().map(String::from).collect();
+            if w[0] == "1" {
+                let t: f64 = w[1].parse().unwrap();
+                w[1] = format!("{:.6}", t + 0.02);
+            }
+            w.join(" ")
+        })
+        .collect();
+    std::fs::write(&data, moved.join("\n") + "\n").unwrap();
+    let d = domain("sfmdrop");
+    let (_sfm, _player) = start(&d, &out, &["--max_pair_dt", "0.05"]);
+    let dom = Domain::named(&d).unwrap();
+    let node = dom.node("sfm-drop-test").unwrap();
+    let reader = SubscriberBuilder::<Image>::new(&node, PortName::new("/sfmt/disp:o").unwrap())
+        .depth(4)
+        .create()
+        .unwrap();
+    let (seq, _) = step_and_read(&d, &reader);
+    assert_eq!(seq, 0);
+    assert_eq!(rpc(&d, "/sfp/rpc:i", &["step"]), "[ok]");
+    let start = Instant::now();
+    loop {
+        let stats = rpc(&d, "/sfmt/rpc", &["stats"]);
+        if stats.contains("(dropped_pairs 1)") {
+            assert!(stats.contains("(frames 1)"), "{stats}");
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(10), "{stats}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
