@@ -219,6 +219,17 @@ fn demo_renders_the_same_default_recording_every_time_and_replays_all_of_it() {
             .filter(|(a, b)| a != b)
             .count();
         assert!(changed > 200, "{changed} outline pixels");
+        // sfm's stage: a disparity picture and a PLY cloud of the last frame.
+        let disparity = image::open(out.join("disparity.png")).unwrap().into_rgb8();
+        assert_eq!(disparity.dimensions(), (320, 240));
+        let ply = std::fs::read(out.join("cloud.ply")).unwrap();
+        let header = String::from_utf8_lossy(&ply[..200.min(ply.len())]).into_owned();
+        let vertices: usize = header
+            .lines()
+            .find_map(|l| l.strip_prefix("element vertex "))
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("{header}"));
+        assert!(vertices > 30_000, "{vertices} points");
         recordings.push(files_under(&out.join("recording")));
     }
     assert!(recordings[0].len() > 40, "{} files", recordings[0].len());

@@ -18,7 +18,8 @@
 //! Reading: [`Recording::open`] finds and loads every part; [`Part::load_image`] decodes a
 //! frame. Writing: [`RecordingWriter`] creates a new root and its parts; [`PartWriter`]
 //! appends messages, each one flushed before the call returns. Pairing: [`nearest`] and
-//! [`latest_at_or_before`] find messages by time stamp.
+//! [`latest_at_or_before`] find messages by time stamp. Beside recordings, results are
+//! written as [`FloatImage`] (PFM disparity maps) and [`write_ply`] (point clouds).
 //!
 //! ```
 //! use iolite_recording::{
@@ -67,6 +68,7 @@ mod data;
 mod frame;
 mod info;
 mod pfm;
+mod ply;
 mod read;
 mod stamps;
 mod write;
@@ -75,6 +77,7 @@ pub use data::{Entry, Payload, parse_data};
 pub use frame::{Frame, FrameError, LoadError, PixelFormat};
 pub use info::{ImageFileFormat, Info, ParseError, PartKind, StampKind};
 pub use pfm::FloatImage;
+pub use ply::write_ply;
 pub use read::{DATA_FILE, INFO_FILE, OpenError, Part, Recording, discover_parts, is_part_dir};
 pub use stamps::{latest_at_or_before, nearest};
 pub use write::{Clock, PartWriter, RecordingWriter, WriteError, create_root};

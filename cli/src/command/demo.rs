@@ -3,21 +3,27 @@
 //! With no `--recording`, the demo first renders its default recording, the shipped
 //! `isolated` scene (`scripts/scenes/isolated.ron`, five objects on a wooden table, 10 stereo
 //! frames), into `OUT/recording`: the renderer is deterministic, so every run replays the same
-//! images and encoders. The demo then starts `data-player` on the recording in a private
-//! domain (or the one given with `--domain`), reads the stereo frames it sends, and writes
-//! what each stage it runs produced into `OUT`:
+//! images and encoders. The demo then starts `sfm` and `data-player` on the recording in a
+//! private domain (or the one given with `--domain`), reads the stereo frames and what `sfm`
+//! makes of them, and writes what each stage produced into `OUT`:
 //!
 //! - `left.png`: the left image of the last stereo frame received;
 //! - `objects.png`: that image with the outlines of the recording's ground-truth instance
-//!   labels, one colour per object (recordings made by `iolite sim`).
+//!   labels, one colour per object (recordings made by `iolite sim`);
+//! - `disparity.png`: `sfm`'s disparity of that frame (rectified left geometry, near red,
+//!   far blue, invalid black);
+//! - `cloud.ply`: `sfm`'s point cloud of that frame in the root frame, coloured.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, bail};
-use iolite_ports::{Context, Domain, ModuleName, RpcClient, Stereo};
-use iolite_recording::Recording;
+use iolite_ports::{
+    Cloud, Context, Domain, Image, ModuleName, PixelFormat, PortName, Received, RpcClient, Stereo,
+    StereoHeader, Subscriber,
+};
+use iolite_recording::{Recording, write_ply};
 
 use crate::cli::DemoArgs;
 use crate::command::process::ModuleProcess;
@@ -91,6 +97,40 @@ fn first_free_folder(base: &Path) -> PathBuf {
     candidate
 }
 
+/// Starts a module in `domain` and waits for its ports.
+fn start_module(
+    ctx: &Context,
+    domain: &Domain,
+    binary: &str,
+    args: &[&str],
+    ports: &[&str],
+) -> anyhow::Result<ModuleProcess> {
+    let mut module = ModuleProcess::new(binary, args.iter().map(|a| a.to_string()).collect())?;
+    module.spawn(domain)?;
+    let ports: Vec<String> = ports.iter().map(|p| p.to_string()).collect();
+    if !module.wait_for_ports(ctx, domain, &ports, START_TIMEOUT)? {
+        bail!("{binary} did not start: {}", module.state);
+    }
+    Ok(module)
+}
+
+/// The message of `reader` for frame `seq` (the reader's queue holds the newest ones).
+fn message_for<M: iolite_ports::Message>(
+    reader: &Subscriber<M>,
+    seq: u64,
+    what: &str,
+) -> anyhow::Result<Received<M>> {
+    let until = Instant::now() + FRAME_TIMEOUT;
+    while let Some(left) = until.checked_duration_since(Instant::now()) {
+        if let Some(m) = reader.receive(Some(left))?
+            && m.envelope().seq == seq
+        {
+            return Ok(m);
+        }
+    }
+    bail!("no {what} for stereo frame {seq} within {FRAME_TIMEOUT:?}")
+}
+
 /// Plays the recording through the modules and writes the stages' pictures.
 fn run_pipeline(
     domain: &Domain,
@@ -102,24 +142,29 @@ fn run_pipeline(
         ModuleName::new(&format!("/iolite/demo{}", std::process::id()))?,
         domain.clone(),
     )?;
-    let dir = recording.to_string_lossy().into_owned();
-    let mut player = ModuleProcess::new(
-        "data-player",
-        ["--dir", &dir, "--autoplay", "false"]
-            .map(String::from)
-            .to_vec(),
+    let mut sfm = start_module(
+        &ctx,
+        domain,
+        "sfm",
+        &["--stereo", "/yarpdataplayer/stereo:o"],
+        &["/SFM/rpc", "/SFM/disp:o", "/SFM/cloud:o"],
     )?;
-    player.spawn(domain)?;
-    let ports = ["/yarpdataplayer/rpc:i", "/yarpdataplayer/stereo:o"].map(String::from);
-    if !player.wait_for_ports(&ctx, domain, &ports, START_TIMEOUT)? {
-        bail!("data-player did not start: {}", player.state);
-    }
+    let dir = recording.to_string_lossy().into_owned();
+    let mut player = start_module(
+        &ctx,
+        domain,
+        "data-player",
+        &["--dir", &dir, "--autoplay", "false"],
+        &["/yarpdataplayer/rpc:i", "/yarpdataplayer/stereo:o"],
+    )?;
     let stereo = ctx
         .subscriber::<Stereo>("/yarpdataplayer/stereo:o")?
         .depth(4)
         .create()?;
-    let rpc = RpcClient::open(ctx.node(), iolite_ports::PortName::new(&ports[0])?)?;
-    let reply = rpc.call_text("play", Duration::from_secs(2))?;
+    let disparities = ctx.subscriber::<Image>("/SFM/disp:o")?.depth(4).create()?;
+    let clouds = ctx.subscriber::<Cloud>("/SFM/cloud:o")?.depth(4).create()?;
+    let player_rpc = RpcClient::open(ctx.node(), PortName::new("/yarpdataplayer/rpc:i")?)?;
+    let reply = player_rpc.call_text("play", Duration::from_secs(2))?;
     if !reply.contains("ok") {
         bail!("data-player refused to play: {reply}");
     }
@@ -150,13 +195,51 @@ fn run_pipeline(
     let Some((header, payload)) = last else {
         bail!("no stereo frame received");
     };
+    let seq = header.envelope.seq;
     eprintln!(
-        "demo: {received} of {expected} stereo frames received; last one seq {} at {:.3}, head {:?} deg, torso {:?} deg",
-        header.envelope.seq, header.envelope.stamp, header.head, header.torso
+        "demo: data-player: {received} of {expected} stereo frames received; last one seq {seq} at {:.3}, head {:?} deg, torso {:?} deg",
+        header.envelope.stamp, header.head, header.torso
     );
+    write_left_and_objects(&header, &payload, recording, out)?;
+    // sfm: the disparity and the cloud of the last frame.
+    let disparity = message_for(&disparities, seq, "disparity from sfm")?;
+    let cloud = message_for(&clouds, seq, "cloud from sfm")?;
+    let sfm_rpc = RpcClient::open(ctx.node(), PortName::new("/SFM/rpc")?)?;
+    let stats = sfm_rpc.call_text("stats", Duration::from_secs(2))?;
+    sfm.stop(Duration::from_secs(3));
+    let valid = write_disparity_png(&disparity, &out.join("disparity.png"))?;
+    let file = std::fs::File::create_new(out.join("cloud.ply"))?;
+    write_ply(
+        std::io::BufWriter::new(file),
+        cloud
+            .payload()
+            .iter()
+            .map(|p| ([p.x, p.y, p.z], [p.r, p.g, p.b])),
+    )?;
+    eprintln!(
+        "demo: sfm: {:.1}% of the rectified left image has a disparity, {} points in the root frame; {stats}",
+        100.0 * valid,
+        cloud.payload().len()
+    );
+    Ok(())
+}
+
+/// Writes `left.png` (the left image of the frame) and, for recordings with ground truth,
+/// `objects.png` (the outlines of its instance labels over it).
+fn write_left_and_objects(
+    header: &StereoHeader,
+    payload: &[u8],
+    recording: &Path,
+    out: &Path,
+) -> anyhow::Result<()> {
     let left = header.left;
-    let width = left.width;
-    let height = left.height;
+    let (width, height) = (left.width, left.height);
+    if left.pixel_format() != Some(PixelFormat::Rgb8) {
+        bail!(
+            "the demo draws on rgb images; the left image is {:?}",
+            left.pixel_format()
+        );
+    }
     let rgb = payload
         .get(..left.byte_len())
         .context("stereo frame shorter than its left image")?
@@ -182,6 +265,44 @@ fn run_pipeline(
         image.save(out.join("objects.png"))?;
     }
     Ok(())
+}
+
+/// Writes a float disparity image as a false-colour PNG (near red, far blue, invalid
+/// black); returns the valid fraction.
+fn write_disparity_png(m: &Received<Image>, path: &Path) -> anyhow::Result<f64> {
+    let info = m.header().info();
+    if info.pixel_format() != Some(PixelFormat::Float32) || !info.is_consistent(m.payload().len()) {
+        bail!("the disparity from sfm is not a float image");
+    }
+    let values: Vec<f32> = m.payload()[..info.byte_len()]
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    let finite = || values.iter().copied().filter(|d| d.is_finite());
+    let (lo, hi) = finite().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), d| {
+        (a.min(d), b.max(d))
+    });
+    let valid = finite().count() as f64 / values.len().max(1) as f64;
+    let mut img = image::RgbImage::new(info.width, info.height);
+    for (px, d) in img.pixels_mut().zip(&values) {
+        if d.is_finite() {
+            *px = image::Rgb(false_colour((d - lo) / (hi - lo).max(1e-6)));
+        }
+    }
+    img.save(path)?;
+    Ok(valid)
+}
+
+/// Blue (0) through cyan, green and yellow to red (1).
+fn false_colour(t: f32) -> [u8; 3] {
+    let t = t.clamp(0.0, 1.0) * 4.0;
+    let (r, g, b) = match t {
+        t if t < 1.0 => (0.0, t, 1.0),
+        t if t < 2.0 => (0.0, 1.0, 2.0 - t),
+        t if t < 3.0 => (t - 2.0, 1.0, 0.0),
+        t => (1.0, 4.0 - t, 0.0),
+    };
+    [r, g, b].map(|c| (c * 255.0).round() as u8)
 }
 
 /// Paints the pixels of each labelled region that touch another label in its palette colour.
