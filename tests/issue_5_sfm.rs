@@ -277,3 +277,87 @@ fn a_pair_taken_too_far_apart_is_dropped_and_counted() {
         std::thread::sleep(Duration::from_millis(50));
     }
 }
+
+/// The Middlebury pairs beside the checkout (the test fails, loudly, without them).
+fn middlebury() -> std::path::PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/stereo/middlebury");
+    assert!(
+        dir.join("teddy/im2.png").is_file(),
+        "{} is missing: the tests need ../shared/data beside the checkout",
+        dir.display()
+    );
+    dir
+}
+
+#[test]
+fn disparity_and_eval_stereo_commands() {
+    let data = middlebury();
+    let tmp = tempfile::tempdir().unwrap();
+    let pfm = tmp.path().join("teddy.pfm");
+    let run = |args: &[&str]| {
+        std::process::Command::new(crate::util::bin("iolite"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let teddy = |f: &str| data.join("teddy").join(f).to_str().unwrap().to_owned();
+    let (l, r) = (teddy("im2.png"), teddy("im6.png"));
+    let args = [
+        "disparity",
+        "--left",
+        &l,
+        "--right",
+        &r,
+        "--max-disp",
+        "64",
+        "--out",
+        pfm.to_str().unwrap(),
+    ];
+    let st = run(&args);
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let disp = FloatImage::read_pfm(&pfm).unwrap();
+    assert_eq!((disp.width, disp.height), (450, 375));
+    // Against the ground truth (x4, 0 unknown): most known pixels within 2 px, the rest
+    // invalid (+inf) or wrong.
+    let gt = image::open(teddy("disp2.png")).unwrap().into_luma8();
+    let (mut known, mut good) = (0, 0);
+    for (g, d) in gt.as_raw().iter().zip(&disp.data) {
+        if *g > 0 {
+            known += 1;
+            good += usize::from((d - f32::from(*g) / 4.0).abs() <= 2.0);
+        }
+    }
+    assert!(good as f64 > 0.75 * known as f64, "{good} of {known}");
+    // An existing output is never overwritten.
+    assert!(!run(&args).status.success());
+    // eval-stereo prints a row per pair and variant.
+    let st = run(&[
+        "eval-stereo",
+        "--dataset",
+        data.to_str().unwrap(),
+        "--repeat",
+        "1",
+    ]);
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let text = String::from_utf8_lossy(&st.stdout);
+    for pair in ["teddy", "cones"] {
+        for variant in ["sfm ", "sfm+fill"] {
+            let row = text
+                .lines()
+                .find(|l| l.starts_with(pair) && l.contains(variant))
+                .unwrap_or_else(|| panic!("no {pair} {variant} row in\n{text}"));
+            let bad2: f64 = row.split_whitespace().nth(3).unwrap().parse().unwrap();
+            assert!(bad2 < 25.0, "{row}");
+        }
+    }
+    let missing = run(&["eval-stereo", "--dataset", "/nonexistent"]);
+    assert!(!missing.status.success());
+}
