@@ -48,8 +48,10 @@ fn numbers(reply: &str) -> Vec<f64> {
 }
 
 /// Starts a player (paused) and sfm on `dir`, waits for both.
-fn start(d: &str, dir: &Path, player_args: &[&str]) -> (Proc, Proc) {
-    let sfm = Proc::start("sfm", d, &["--name", "/sfmt", "--stereo", "/sfp/stereo:o"]);
+fn start(d: &str, dir: &Path, player_args: &[&str], sfm_args: &[&str]) -> (Proc, Proc) {
+    let mut args = vec!["--name", "/sfmt", "--stereo", "/sfp/stereo:o"];
+    args.extend_from_slice(sfm_args);
+    let sfm = Proc::start("sfm", d, &args);
     let mut args = vec![
         "--name",
         "/sfp",
@@ -96,31 +98,16 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-#[test]
-fn sfm_depth_and_points_match_the_ground_truth() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("rec");
-    simulate(&out, 2);
-    let rec = Recording::open(&out).unwrap();
-    let d = domain("sfm");
-    let (_sfm, _player) = start(&d, &out, &[]);
-    let dom = Domain::named(&d).unwrap();
-    let node = dom.node("sfm-test").unwrap();
-    let reader = SubscriberBuilder::<Image>::new(&node, PortName::new("/sfmt/disp:o").unwrap())
-        .depth(4)
-        .create()
-        .unwrap();
-    let (seq, disp) = step_and_read(&d, &reader);
-    let frame = seq as usize;
-    let gt =
-        FloatImage::read_pfm(&out.join(format!("ground_truth/{frame:05}_disparity.pfm"))).unwrap();
-    let labels = image::open(out.join(format!("ground_truth/{frame:05}_labels.png")))
-        .unwrap()
-        .into_luma8();
+/// (median depth error in m, share of the valid pixels within 1 cm, share of the object
+/// pixels valid) of a disparity against the ground truth: depth errors over the pixels both
+/// have, objects by the label of the original left pixel each rectified pixel samples.
+fn score(
+    rect: &Rectification,
+    disp: &FloatImage,
+    gt: &FloatImage,
+    labels: &image::GrayImage,
+) -> (f64, f64, f64) {
     assert_eq!((disp.width, disp.height), (gt.width, gt.height));
-    let rect = rectification(&rec, frame);
-    // Depth error of every valid pixel, and the valid share of the pixels on objects (label of
-    // the original left pixel each rectified pixel samples).
     let (mut errors, mut on_objects, mut valid_on_objects) = (Vec::new(), 0usize, 0usize);
     for v in 0..disp.height as usize {
         for u in 0..disp.width as usize {
@@ -145,13 +132,50 @@ fn sfm_depth_and_points_match_the_ground_truth() {
             }
         }
     }
-    let median_error = median(errors.clone());
-    let valid_share = valid_on_objects as f64 / on_objects as f64;
     let within_1cm = errors.iter().filter(|e| **e < 0.01).count() as f64 / errors.len() as f64;
+    (
+        median(errors),
+        within_1cm,
+        valid_on_objects as f64 / on_objects as f64,
+    )
+}
+
+/// The ground truth of frame `frame` of the recording at `out`: disparity and labels.
+fn ground_truth(out: &Path, frame: usize) -> (FloatImage, image::GrayImage) {
+    let gt =
+        FloatImage::read_pfm(&out.join(format!("ground_truth/{frame:05}_disparity.pfm"))).unwrap();
+    let labels = image::open(out.join(format!("ground_truth/{frame:05}_labels.png")))
+        .unwrap()
+        .into_luma8();
+    (gt, labels)
+}
+
+#[test]
+fn sfm_depth_and_points_match_the_ground_truth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("rec");
+    simulate(&out, 2);
+    let rec = Recording::open(&out).unwrap();
+    let d = domain("sfm");
+    let (_sfm, _player) = start(&d, &out, &[], &[]);
+    let dom = Domain::named(&d).unwrap();
+    let node = dom.node("sfm-test").unwrap();
+    let reader = SubscriberBuilder::<Image>::new(&node, PortName::new("/sfmt/disp:o").unwrap())
+        .depth(4)
+        .create()
+        .unwrap();
+    let (seq, disp) = step_and_read(&d, &reader);
+    let frame = seq as usize;
+    let gt =
+        FloatImage::read_pfm(&out.join(format!("ground_truth/{frame:05}_disparity.pfm"))).unwrap();
+    let labels = image::open(out.join(format!("ground_truth/{frame:05}_labels.png")))
+        .unwrap()
+        .into_luma8();
+    let rect = rectification(&rec, frame);
+    let (median_error, within_1cm, valid_share) = score(&rect, &disp, &gt, &labels);
     eprintln!(
-        "sfm on isolated frame {frame}: median depth error {:.2} mm over {} valid pixels, {:.1}% within 1 cm; {:.1}% of {on_objects} object pixels valid",
+        "sfm on isolated frame {frame}: median depth error {:.2} mm, {:.1}% of the valid pixels within 1 cm; {:.1}% of the object pixels valid",
         median_error * 1e3,
-        errors.len(),
         100.0 * within_1cm,
         100.0 * valid_share
     );
@@ -256,7 +280,7 @@ fn a_pair_taken_too_far_apart_is_dropped_and_counted() {
         .collect();
     std::fs::write(&data, moved.join("\n") + "\n").unwrap();
     let d = domain("sfmdrop");
-    let (_sfm, _player) = start(&d, &out, &["--max_pair_dt", "0.05"]);
+    let (_sfm, _player) = start(&d, &out, &["--max_pair_dt", "0.05"], &[]);
     let dom = Domain::named(&d).unwrap();
     let node = dom.node("sfm-drop-test").unwrap();
     let reader = SubscriberBuilder::<Image>::new(&node, PortName::new("/sfmt/disp:o").unwrap())
@@ -360,4 +384,93 @@ fn disparity_and_eval_stereo_commands() {
     }
     let missing = run(&["eval-stereo", "--dataset", "/nonexistent"]);
     assert!(!missing.status.success());
+}
+
+#[test]
+fn a_robots_icub_eyes_and_sfm_ini_work_as_they_are() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("rec");
+    simulate(&out, 1);
+    let rec = Recording::open(&out).unwrap();
+    // The robot's own files: icub-main's default intrinsics in icubEyes.ini syntax, and the
+    // extrinsics SFM's `save` would write for the eye poses of frame 0.
+    let cams = StereoIntrinsics::icub(Resolution::Qvga);
+    let group = |name: &str, k: &iolite_calib::Intrinsics| {
+        format!(
+            "[{name}]\nprojection pinhole\ndrawCenterCross 0\nw {}\nh {}\nfx {}\nfy {}\ncx {}\ncy {}\nk1 {}\nk2 {}\np1 {}\np2 {}\n\n",
+            k.w, k.h, k.fx, k.fy, k.cx, k.cy, k.k1, k.k2, k.p1, k.p2
+        )
+    };
+    let eyes_ini = tmp.path().join("icubEyes.ini");
+    std::fs::write(
+        &eyes_ini,
+        group("CAMERA_CALIBRATION_LEFT", &cams.left)
+            + &group("CAMERA_CALIBRATION_RIGHT", &cams.right),
+    )
+    .unwrap();
+    let (torso, head) = encoders(&rec, 0);
+    let (l, r) = Head::icub(Version::default())
+        .unwrap()
+        .eye_poses(&torso, &head)
+        .unwrap();
+    let hn = iolite_calib::StereoExtrinsics::from_poses(&l, &r, [head[3], head[4], head[5]]).hn;
+    let values: Vec<String> = (0..4)
+        .flat_map(|i| (0..4).map(move |j| (i, j)))
+        .map(|(i, j)| format!("{:.12}", hn[(i, j)]))
+        .collect();
+    let sfm_ini = tmp.path().join("SFM.ini");
+    std::fs::write(
+        &sfm_ini,
+        format!(
+            "[STEREO_DISPARITY]\nHN ({})\neyes ({} {} {})\n",
+            values.join(" "),
+            head[3],
+            head[4],
+            head[5]
+        ),
+    )
+    .unwrap();
+    let d = domain("sfmcal");
+    let (_sfm, _player) = start(
+        &d,
+        &out,
+        &[],
+        &[
+            "--cameras_file",
+            eyes_ini.to_str().unwrap(),
+            "--sfm_file",
+            sfm_ini.to_str().unwrap(),
+        ],
+    );
+    let dom = Domain::named(&d).unwrap();
+    let node = dom.node("sfm-cal-test").unwrap();
+    let reader = SubscriberBuilder::<Image>::new(&node, PortName::new("/sfmt/disp:o").unwrap())
+        .depth(4)
+        .create()
+        .unwrap();
+    let (seq, disp) = step_and_read(&d, &reader);
+    let (gt, labels) = ground_truth(&out, seq as usize);
+    let (median_error, _, valid_share) =
+        score(&rectification(&rec, seq as usize), &disp, &gt, &labels);
+    assert!(median_error < 0.002, "median depth error {median_error} m");
+    assert!(valid_share > 0.80, "{valid_share}");
+    // A broken calibration file stops the module with the reason, before any port opens.
+    let broken = tmp.path().join("broken.ini");
+    std::fs::write(&broken, "[STEREO_DISPARITY]\nHN (1 0 0)\n").unwrap();
+    let st = std::process::Command::new(crate::util::bin("sfm"))
+        .args([
+            "--cameras_file",
+            eyes_ini.to_str().unwrap(),
+            "--sfm_file",
+            broken.to_str().unwrap(),
+        ])
+        .env("IOLITE_DOMAIN", &*d)
+        .output()
+        .unwrap();
+    assert!(!st.status.success());
+    assert!(
+        String::from_utf8_lossy(&st.stderr).contains("broken.ini"),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
 }
