@@ -3,7 +3,8 @@
 //! Dense disparity of a rectified stereo pair, the matcher of iolite's `sfm` module:
 //!
 //! 1. **census transform** of both images (a 9x7 window, 62 comparisons with the centre
-//!    packed in a `u64`), so the cost is robust to the exposure difference of the two eyes;
+//!    packed in four 16-bit words), so the cost is robust to the exposure difference of the
+//!    two eyes;
 //! 2. **matching cost**: the Hamming distance of the census words, for every pixel and every
 //!    disparity `0..max_disp`;
 //! 3. **semi-global matching** along 8 paths (Hirschmüller 2008), with the large penalty
@@ -12,13 +13,17 @@
 //! 4. **winner-take-all** with a uniqueness test, **sub-pixel** refinement (parabola through
 //!    the aggregated costs), and a **left-right consistency check** against the right image's
 //!    disparity (read from the same aggregated volume);
-//! 5. **speckle filtering** (small regions of similar disparity are removed) and, only when
-//!    asked, **hole filling** from the background side of each row.
+//! 5. **speckle filtering** (small regions of similar disparity are removed, found with a
+//!    union-find over the runs of each row) and, only when asked, **hole filling** from the
+//!    background side of each row.
 //!
 //! Invalid pixels are `f32::INFINITY` in the output; nothing is guessed unless
 //! [`Params::fill_holes`] says so. The inner loops run over the disparities of a pixel,
-//! contiguous in memory, and are compiled for AVX-512, AVX2 and SSE4.2 with a run-time choice
-//! (`multiversion`), rows in parallel with rayon.
+//! contiguous in memory, in 16-bit lanes. Where the CPU has AVX-512 (F, BW, BITALG) the
+//! matching cost, the aggregation and the winner-take-all run in hand-written kernels
+//! (`std::arch`, chosen at run time, only for lane counts that are multiples of 32); the
+//! portable code they are checked against runs everywhere else, compiled for AVX-512, AVX2
+//! and SSE4.2 with a run-time choice (`multiversion`). Rows run in parallel with rayon.
 //!
 //! ```
 //! use iolite_stereo::{GrayImage, Matcher, Params};
@@ -33,6 +38,8 @@
 //! assert!((d - 5.0).abs() < 0.5, "{d}");
 //! ```
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 mod census;
 mod eval;
 mod filter;
@@ -224,9 +231,13 @@ pub struct Matcher {
     lanes: usize,
     width: usize,
     height: usize,
-    census_left: Vec<u64>,
-    census_right: Vec<u64>,
-    volume: Vec<u16>,
+    census_left: Vec<u16>,
+    census_right: Vec<u16>,
+    volume: sgm::AlignedBuf,
+    /// The working memory of the two passes.
+    scratch: [sgm::Scratch; 2],
+    /// The kernels this CPU runs.
+    kernels: sgm::Kernels,
     states: Vec<AtomicU8>,
     raw: Vec<f32>,
     right_disp: Vec<u16>,
@@ -247,7 +258,9 @@ impl Matcher {
             height: 0,
             census_left: Vec::new(),
             census_right: Vec::new(),
-            volume: Vec::new(),
+            volume: sgm::AlignedBuf::default(),
+            scratch: Default::default(),
+            kernels: sgm::Kernels::detect(),
             states: Vec::new(),
             raw: Vec::new(),
             right_disp: Vec::new(),
@@ -314,19 +327,20 @@ impl Matcher {
             height: h,
             penalties: &penalties,
             params: &p,
-            volume: sgm::SharedRows::new(&mut self.volume, w * self.lanes),
+            volume: sgm::SharedRows::new(self.volume.as_mut_slice(), w * self.lanes),
             states: &self.states,
             raw: sgm::SharedRows::new(&mut self.raw, w),
             right_disp: sgm::SharedRows::new(&mut self.right_disp, w),
+            kernels: self.kernels,
         };
         match self.lanes {
-            16 => sgm::aggregate::<16>(&job),
-            32 => sgm::aggregate::<32>(&job),
-            64 => sgm::aggregate::<64>(&job),
-            96 => sgm::aggregate::<96>(&job),
-            128 => sgm::aggregate::<128>(&job),
-            192 => sgm::aggregate::<192>(&job),
-            _ => sgm::aggregate::<256>(&job),
+            16 => sgm::aggregate::<16>(&job, &mut self.scratch),
+            32 => sgm::aggregate::<32>(&job, &mut self.scratch),
+            64 => sgm::aggregate::<64>(&job, &mut self.scratch),
+            96 => sgm::aggregate::<96>(&job, &mut self.scratch),
+            128 => sgm::aggregate::<128>(&job, &mut self.scratch),
+            192 => sgm::aggregate::<192>(&job, &mut self.scratch),
+            _ => sgm::aggregate::<256>(&job, &mut self.scratch),
         }
         let out = &mut self.out;
         out.width = w;
@@ -355,12 +369,81 @@ impl Matcher {
         self.width = width;
         self.height = height;
         let n = width * height;
-        self.census_left.resize(n, 0);
-        self.census_right.resize(n, 0);
-        self.volume.resize(n * self.lanes, 0);
+        self.census_left.resize(census::PLANES * n, 0);
+        self.census_right.resize(census::PLANES * n, 0);
+        self.volume.resize(n * self.lanes);
         self.states = (0..height).map(|_| AtomicU8::new(0)).collect();
         self.raw.resize(n, f32::INFINITY);
         self.right_disp.resize(n, 0);
         self.out.data.resize(n, f32::INFINITY);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A random texture and the same seen from the right: shifted by a disparity that grows
+    /// along the row, with noise.
+    fn stereo_pair(w: usize, h: usize, max_disp: usize, seed: u32) -> (Vec<u8>, Vec<u8>) {
+        let mut state = seed;
+        let mut next = move || {
+            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+            (state >> 24) as u8
+        };
+        let left: Vec<u8> = (0..w * h).map(|_| next()).collect();
+        let right = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let d = (x * max_disp) / (2 * w);
+                left[y * w + (x + d).min(w - 1)].saturating_add(next() % 8)
+            })
+            .collect();
+        (left, right)
+    }
+
+    #[test]
+    fn the_kernels_agree() {
+        // Widths below and above the lanes, padding lanes, every lane count.
+        let cases = [
+            (40, 9, 16, 5),
+            (61, 20, 24, 5),
+            (90, 30, 32, 0),
+            (123, 17, 64, 5),
+            (50, 12, 64, 10),
+            (140, 13, 100, 5),
+            (300, 9, 256, 5),
+            (20, 9, 3, 5),
+            (9, 7, 64, 5),
+            (33, 8, 200, 0),
+        ];
+        for (i, (w, h, max_disp, uniqueness)) in cases.into_iter().enumerate() {
+            let (l, r) = stereo_pair(w, h, max_disp, i as u32);
+            let (l, r) = (
+                GrayImage::new(w, h, &l).unwrap(),
+                GrayImage::new(w, h, &r).unwrap(),
+            );
+            let params = Params {
+                max_disp,
+                uniqueness,
+                ..Params::default()
+            };
+            let mut fast = Matcher::new(params).unwrap();
+            let mut portable = Matcher::new(params).unwrap();
+            portable.kernels = sgm::Kernels::Portable;
+            let a = fast.compute(&l, &r).unwrap().clone();
+            let b = portable.compute(&l, &r).unwrap().clone();
+            let bits = |d: &[f32]| d.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            let case = format!("{w}x{h}, max_disp {max_disp}");
+            assert_eq!(bits(&fast.raw), bits(&portable.raw), "{case}: raw");
+            assert_eq!(fast.right_disp, portable.right_disp, "{case}: right");
+            assert_eq!(bits(&a.data), bits(&b.data), "{case}: output");
+            if w > max_disp {
+                assert!(a.valid_fraction() > 0.3, "{case}: {}", a.valid_fraction());
+            }
+            // A second frame reuses the buffers.
+            let a2 = fast.compute(&l, &r).unwrap();
+            assert_eq!(bits(&a.data), bits(&a2.data), "{case}: second frame");
+        }
     }
 }
