@@ -11,24 +11,7 @@ use iolite_recording::{FloatImage, Recording};
 use iolite_robots::math::{Point3, Vector3};
 use iolite_robots::{Head, Version};
 
-use crate::util::{Proc, bin, domain, iolite, rpc, simulate, wait_for_port};
-
-/// The encoders recorded for frame `i`: (torso yaw roll pitch, head 6), degrees.
-fn encoders(rec: &Recording, i: usize) -> ([f64; 3], [f64; 6]) {
-    let values = |port: &str| -> Vec<f64> {
-        let part = rec.find_by_port(port).unwrap();
-        part.entries[i]
-            .bottle()
-            .unwrap()
-            .split_whitespace()
-            .map(|w| w.parse().unwrap())
-            .collect()
-    };
-    (
-        values("/icub/torso/state:o").try_into().unwrap(),
-        values("/icub/head/state:o").try_into().unwrap(),
-    )
-}
+use crate::util::{Proc, bin, domain, encoders, iolite, rpc, simulate, wait_for_port};
 
 #[test]
 fn sim_recording_replays_with_its_encoders_and_is_never_overwritten() {

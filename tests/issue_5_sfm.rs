@@ -4,29 +4,14 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use iceoryx2::prelude::{Node, ipc};
 use iolite_calib::{Rectification, Resolution, Side, StereoIntrinsics};
 use iolite_ports::{Domain, Image, PortName, Subscriber, SubscriberBuilder};
 use iolite_recording::{FloatImage, Recording};
 use iolite_robots::math::Point3;
 use iolite_robots::{Head, Version};
 
-use crate::util::{Proc, domain, rpc, simulate, wait_for_port};
-
-/// The encoders recorded for frame `i`: (torso yaw roll pitch, head 6), degrees.
-fn encoders(rec: &Recording, i: usize) -> ([f64; 3], [f64; 6]) {
-    let values = |port: &str| -> Vec<f64> {
-        rec.find_by_port(port).unwrap().entries[i]
-            .bottle()
-            .unwrap()
-            .split_whitespace()
-            .map(|w| w.parse().unwrap())
-            .collect()
-    };
-    (
-        values("/icub/torso/state:o").try_into().unwrap(),
-        values("/icub/head/state:o").try_into().unwrap(),
-    )
-}
+use crate::util::{Proc, domain, encoders, rpc, simulate, wait_for_port};
 
 /// The rectification of frame `i`, rebuilt from its recorded encoders.
 fn rectification(rec: &Recording, i: usize) -> Rectification {
@@ -65,6 +50,14 @@ fn start(d: &str, dir: &Path, player_args: &[&str], sfm_args: &[&str]) -> (Proc,
     wait_for_port(d, "/sfmt/rpc", Duration::from_secs(20));
     wait_for_port(d, "/sfp/rpc:i", Duration::from_secs(20));
     (sfm, player)
+}
+
+/// A reader of the test sfm's disparity port.
+fn disparity_reader(node: &Node<ipc::Service>) -> Subscriber<Image> {
+    SubscriberBuilder::<Image>::new(node, PortName::new("/sfmt/disp:o").unwrap())
+        .depth(4)
+        .create()
+        .unwrap()
 }
 
 /// Steps the player once and returns the next disparity image sfm publishes.
@@ -160,10 +153,7 @@ fn sfm_depth_and_points_match_the_ground_truth() {
     let (_sfm, _player) = start(&d, &out, &[], &[]);
     let dom = Domain::named(&d).unwrap();
     let node = dom.node("sfm-test").unwrap();
-    let reader = SubscriberBuilder::<Image>::new(&node, PortName::new("/sfmt/disp:o").unwrap())
-        .depth(4)
-        .create()
-        .unwrap();
+    let reader = disparity_reader(&node);
     let (seq, disp) = step_and_read(&d, &reader);
     let frame = seq as usize;
     let gt =
@@ -283,10 +273,7 @@ fn a_pair_taken_too_far_apart_is_dropped_and_counted() {
     let (_sfm, _player) = start(&d, &out, &["--max_pair_dt", "0.05"], &[]);
     let dom = Domain::named(&d).unwrap();
     let node = dom.node("sfm-drop-test").unwrap();
-    let reader = SubscriberBuilder::<Image>::new(&node, PortName::new("/sfmt/disp:o").unwrap())
-        .depth(4)
-        .create()
-        .unwrap();
+    let reader = disparity_reader(&node);
     let (seq, _) = step_and_read(&d, &reader);
     assert_eq!(seq, 0);
     assert_eq!(rpc(&d, "/sfp/rpc:i", &["step"]), "[ok]");
@@ -444,10 +431,7 @@ fn a_robots_icub_eyes_and_sfm_ini_work_as_they_are() {
     );
     let dom = Domain::named(&d).unwrap();
     let node = dom.node("sfm-cal-test").unwrap();
-    let reader = SubscriberBuilder::<Image>::new(&node, PortName::new("/sfmt/disp:o").unwrap())
-        .depth(4)
-        .create()
-        .unwrap();
+    let reader = disparity_reader(&node);
     let (seq, disp) = step_and_read(&d, &reader);
     let (gt, labels) = ground_truth(&out, seq as usize);
     let (median_error, _, valid_share) =

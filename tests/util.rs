@@ -236,3 +236,20 @@ pub fn simulate(out: &Path, frames: u32) {
         String::from_utf8_lossy(&st.stderr)
     );
 }
+
+/// The encoders recorded for frame `i`: (torso yaw roll pitch, head 6), degrees.
+pub fn encoders(rec: &iolite_recording::Recording, i: usize) -> ([f64; 3], [f64; 6]) {
+    let values = |port: &str| -> Vec<f64> {
+        let part = rec.find_by_port(port).unwrap();
+        part.entries[i]
+            .bottle()
+            .unwrap()
+            .split_whitespace()
+            .map(|w| w.parse().unwrap())
+            .collect()
+    };
+    (
+        values("/icub/torso/state:o").try_into().unwrap(),
+        values("/icub/head/state:o").try_into().unwrap(),
+    )
+}
