@@ -91,21 +91,36 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// (median depth error in m, share of the valid pixels within 1 cm, share of the object
-/// pixels valid) of a disparity against the ground truth: depth errors over the pixels both
-/// have, objects by the label of the original left pixel each rectified pixel samples.
+/// How a disparity compares with the ground truth.
+struct Score {
+    /// Median depth error over the pixels both have, m.
+    median_error: f64,
+    /// Share of those within 1 cm.
+    within_1cm: f64,
+    /// Share of the pixels on objects (by the label of the original left pixel each rectified
+    /// pixel samples) with a disparity.
+    valid_share: f64,
+    /// Share of the pixels that see the room (at infinity, disparity 0) given a disparity
+    /// above 3 px, i.e. put closer than about 5 m.
+    phantom_share: f64,
+}
+
+/// Scores a disparity against the ground truth.
 fn score(
     rect: &Rectification,
     disp: &FloatImage,
     gt: &FloatImage,
     labels: &image::GrayImage,
-) -> (f64, f64, f64) {
+) -> Score {
     assert_eq!((disp.width, disp.height), (gt.width, gt.height));
     let (mut errors, mut on_objects, mut valid_on_objects) = (Vec::new(), 0usize, 0usize);
+    let (mut phantom, mut empty) = (0usize, 0usize);
     for v in 0..disp.height as usize {
         for u in 0..disp.width as usize {
             let (ours, truth) = (disp.data[v * 320 + u], gt.data[v * 320 + u]);
             if !truth.is_finite() {
+                phantom += usize::from(ours.is_finite() && ours > 3.0);
+                empty += 1;
                 continue;
             }
             if ours.is_finite() {
@@ -126,11 +141,12 @@ fn score(
         }
     }
     let within_1cm = errors.iter().filter(|e| **e < 0.01).count() as f64 / errors.len() as f64;
-    (
-        median(errors),
+    Score {
+        median_error: median(errors),
         within_1cm,
-        valid_on_objects as f64 / on_objects as f64,
-    )
+        valid_share: valid_on_objects as f64 / on_objects as f64,
+        phantom_share: phantom as f64 / empty.max(1) as f64,
+    }
 }
 
 /// The ground truth of frame `frame` of the recording at `out`: disparity and labels.
@@ -156,24 +172,30 @@ fn sfm_depth_and_points_match_the_ground_truth() {
     let reader = disparity_reader(&node);
     let (seq, disp) = step_and_read(&d, &reader);
     let frame = seq as usize;
-    let gt =
-        FloatImage::read_pfm(&out.join(format!("ground_truth/{frame:05}_disparity.pfm"))).unwrap();
-    let labels = image::open(out.join(format!("ground_truth/{frame:05}_labels.png")))
-        .unwrap()
-        .into_luma8();
+    let (gt, labels) = ground_truth(&out, frame);
     let rect = rectification(&rec, frame);
-    let (median_error, within_1cm, valid_share) = score(&rect, &disp, &gt, &labels);
+    let Score {
+        median_error,
+        within_1cm,
+        valid_share,
+        phantom_share,
+    } = score(&rect, &disp, &gt, &labels);
     eprintln!(
-        "sfm on isolated frame {frame}: median depth error {:.2} mm, {:.1}% of the valid pixels within 1 cm; {:.1}% of the object pixels valid",
+        "sfm on isolated frame {frame}: median depth error {:.2} mm, {:.1}% of the valid pixels within 1 cm; {:.1}% of the object pixels valid; {:.1}% of the room pixels put closer than 5 m",
         median_error * 1e3,
         100.0 * within_1cm,
-        100.0 * valid_share
+        100.0 * valid_share,
+        100.0 * phantom_share
     );
     assert!(median_error < 0.002, "median depth error {median_error} m");
     assert!(within_1cm > 0.95, "{within_1cm} of the pixels within 1 cm");
     assert!(
         valid_share > 0.80,
         "{valid_share} of the object pixels valid"
+    );
+    assert!(
+        phantom_share < 0.03,
+        "{phantom_share} of the room pixels brought near"
     );
 
     // RPC: the root point of an object's centre pixel lies on the ground-truth surface.
@@ -434,10 +456,13 @@ fn a_robots_icub_eyes_and_sfm_ini_work_as_they_are() {
     let reader = disparity_reader(&node);
     let (seq, disp) = step_and_read(&d, &reader);
     let (gt, labels) = ground_truth(&out, seq as usize);
-    let (median_error, _, valid_share) =
-        score(&rectification(&rec, seq as usize), &disp, &gt, &labels);
-    assert!(median_error < 0.002, "median depth error {median_error} m");
-    assert!(valid_share > 0.80, "{valid_share}");
+    let got = score(&rectification(&rec, seq as usize), &disp, &gt, &labels);
+    assert!(
+        got.median_error < 0.002,
+        "median depth error {} m",
+        got.median_error
+    );
+    assert!(got.valid_share > 0.80, "{}", got.valid_share);
     // A broken calibration file stops the module with the reason, before any port opens.
     let broken = tmp.path().join("broken.ini");
     std::fs::write(&broken, "[STEREO_DISPARITY]\nHN (1 0 0)\n").unwrap();
