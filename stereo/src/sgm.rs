@@ -204,7 +204,9 @@ pub struct RowJob<'a> {
     /// The sums of the four paths, `L` per column.
     pub sums: &'a mut [u16],
     /// Whether `sums` is read only much later (the volume): a vector kernel then stores it
-    /// around the caches, and `sums` must start on a 64-byte boundary.
+    /// around the caches, and `sums` must start on a 64-byte boundary. (Only the AVX-512
+    /// kernels stream.)
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     pub stream: bool,
 }
 
