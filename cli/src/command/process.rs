@@ -149,7 +149,54 @@ fn find_binary(name: &str) -> anyhow::Result<PathBuf> {
             }
         }
     }
+    if let Some(built) = build_with_cargo(name)? {
+        return Ok(built);
+    }
     bail!(
         "module binary {name:?} not found beside iolite or on PATH (build it with `cargo build --release --workspace`)"
     )
+}
+
+/// Under `cargo run` (which sets `CARGO`), builds the workspace binary `name` into this
+/// executable's own target folder and profile, so that `cargo run --release -p iolite --
+/// demo` on a fresh clone finds the modules it starts; `None` when not run by cargo.
+fn build_with_cargo(name: &str) -> anyhow::Result<Option<PathBuf>> {
+    let Some(cargo) = std::env::var_os("CARGO") else {
+        return Ok(None);
+    };
+    let exe = std::env::current_exe()?;
+    let (Some(dir), Some(profile)) = (exe.parent(), exe.parent().and_then(|d| d.file_name()))
+    else {
+        return Ok(None);
+    };
+    let Some(target_dir) = dir.parent() else {
+        return Ok(None);
+    };
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("../Cargo.toml");
+    let mut cmd = Command::new(cargo);
+    cmd.arg("build")
+        .arg("--manifest-path")
+        .arg(&manifest)
+        .args(["--bin", name])
+        .arg("--target-dir")
+        .arg(target_dir);
+    match profile.to_str() {
+        Some("debug") => {}
+        Some("release") => {
+            cmd.arg("--release");
+        }
+        Some(other) => {
+            cmd.args(["--profile", other]);
+        }
+        None => return Ok(None),
+    }
+    eprintln!("iolite: building the module {name} (first run)");
+    let status = cmd
+        .status()
+        .with_context(|| format!("cannot run cargo to build {name}"))?;
+    if !status.success() {
+        bail!("cargo could not build {name} ({status})");
+    }
+    let built = dir.join(name);
+    Ok(built.is_file().then_some(built))
 }
