@@ -63,17 +63,7 @@ struct Running {
 
 /// Runs an application until Ctrl-C, `--duration`, or every module has ended.
 pub fn run(domain: Option<&str>, args: &RunArgs) -> anyhow::Result<ExitCode> {
-    let text = std::fs::read_to_string(&args.app)
-        .with_context(|| format!("cannot read {}", args.app.display()))?;
-    let app: App = ron::from_str(&text).map_err(|e| {
-        anyhow::anyhow!(
-            "{}:{}:{}: {}",
-            args.app.display(),
-            e.span.start.line,
-            e.span.start.col,
-            e.code
-        )
-    })?;
+    let app = read_app(&args.app)?;
     let domain = Domain::from_option(domain)?;
     // The tool's own node: it installs the SIGINT/SIGTERM handlers the wait below honours.
     let ctx = Context::new(
@@ -148,9 +138,45 @@ pub fn run(domain: Option<&str>, args: &RunArgs) -> anyhow::Result<ExitCode> {
     Ok(code)
 }
 
+/// Reads an application file; errors name the file, line and column.
+fn read_app(path: &std::path::Path) -> anyhow::Result<App> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    ron::from_str(&text).map_err(|e| {
+        anyhow::anyhow!(
+            "{}:{}:{}: {}",
+            path.display(),
+            e.span.start.line,
+            e.span.start.col,
+            e.code
+        )
+    })
+}
+
 fn show(app: &str, modules: &[Running]) {
     eprintln!("{app}:");
     for m in modules {
         eprintln!("  {:<24} {}", m.spec.binary, m.process.state);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_application_files_parse() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/apps");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let app = read_app(&path).unwrap_or_else(|e| panic!("{e:#}"));
+            assert!(!app.modules.is_empty(), "{}", path.display());
+            n += 1;
+        }
+        assert!(n >= 2, "{n} application files in {}", dir.display());
+        let bad = tempfile::NamedTempFile::new().unwrap();
+        std::fs::write(bad.path(), "(name: \"x\", modules: [(binary: 3)])").unwrap();
+        assert!(format!("{:#}", read_app(bad.path()).unwrap_err()).contains(":1:"));
     }
 }
