@@ -109,7 +109,7 @@ pub struct DisparityArgs {
     /// The disparity of the left image to write (PFM; it must not exist).
     #[arg(long)]
     pub out: PathBuf,
-    /// Also write an 8-bit PNG view (d * 255 / max-disp, invalid black).
+    /// Also write a false-colour PNG view (0 blue to max-disp red, invalid black).
     #[arg(long)]
     pub png: Option<PathBuf>,
 }

@@ -37,6 +37,17 @@ impl FloatImage {
         out.write_all(&bytes)
     }
 
+    /// Writes the image as a PFM into the new file `path`; an existing file is never
+    /// overwritten (`ErrorKind::AlreadyExists`).
+    ///
+    /// # Errors
+    /// The I/O error of creating or writing the file.
+    pub fn save_pfm(&self, path: &Path) -> std::io::Result<()> {
+        let mut out = std::io::BufWriter::new(std::fs::File::create_new(path)?);
+        self.write_pfm(&mut out)?;
+        out.flush()
+    }
+
     /// Reads a PFM (`Pf`, either byte order) from `bytes`; `path` names it in errors.
     ///
     /// # Errors

@@ -28,6 +28,7 @@ use iolite_recording::{Recording, write_ply};
 use crate::cli::DemoArgs;
 use crate::command::process::ModuleProcess;
 use crate::command::sim::simulate_shipped;
+use crate::command::stereo::disparity_picture;
 
 /// The scene rendered when no recording is given.
 pub const DEFAULT_SCENE: &str = "isolated";
@@ -267,7 +268,7 @@ fn write_left_and_objects(
     Ok(())
 }
 
-/// Writes a float disparity image as a false-colour PNG (near red, far blue, invalid
+/// Writes a float disparity image as a false-colour PNG (the largest disparity red, invalid
 /// black); returns the valid fraction.
 fn write_disparity_png(m: &Received<Image>, path: &Path) -> anyhow::Result<f64> {
     let info = m.header().info();
@@ -279,30 +280,10 @@ fn write_disparity_png(m: &Received<Image>, path: &Path) -> anyhow::Result<f64> 
         .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
         .collect();
     let finite = || values.iter().copied().filter(|d| d.is_finite());
-    let (lo, hi) = finite().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), d| {
-        (a.min(d), b.max(d))
-    });
+    let max = finite().fold(0.0f32, f32::max);
     let valid = finite().count() as f64 / values.len().max(1) as f64;
-    let mut img = image::RgbImage::new(info.width, info.height);
-    for (px, d) in img.pixels_mut().zip(&values) {
-        if d.is_finite() {
-            *px = image::Rgb(false_colour((d - lo) / (hi - lo).max(1e-6)));
-        }
-    }
-    img.save(path)?;
+    disparity_picture(&values, info.width, info.height, max).save(path)?;
     Ok(valid)
-}
-
-/// Blue (0) through cyan, green and yellow to red (1).
-fn false_colour(t: f32) -> [u8; 3] {
-    let t = t.clamp(0.0, 1.0) * 4.0;
-    let (r, g, b) = match t {
-        t if t < 1.0 => (0.0, t, 1.0),
-        t if t < 2.0 => (0.0, 1.0, 2.0 - t),
-        t if t < 3.0 => (t - 2.0, 1.0, 0.0),
-        t => (1.0, 4.0 - t, 0.0),
-    };
-    [r, g, b].map(|c| (c * 255.0).round() as u8)
 }
 
 /// Paints the pixels of each labelled region that touch another label in its palette colour.

@@ -274,8 +274,7 @@ fn write_recording(world: &World, frames: &[StereoFrame], out: &Path) -> anyhow:
                 .collect(),
         };
         let name = |what: &str| gt.join(format!("{:05}_{what}", f.frame));
-        let file = std::fs::File::create_new(name("disparity.pfm"))?;
-        disparity.write_pfm(std::io::BufWriter::new(file))?;
+        disparity.save_pfm(&name("disparity.pfm"))?;
         let labels: Vec<u8> = f.left.labels.iter().map(|l| (*l).min(255) as u8).collect();
         image::GrayImage::from_raw(f.left.width, f.left.height, labels)
             .context("label image size")?

@@ -44,34 +44,50 @@ fn write_pfm(disp: &Disparity, path: &Path) -> anyhow::Result<()> {
         height: u32::try_from(disp.height)?,
         data: disp.data.clone(),
     };
-    let file = std::fs::File::create_new(path)
-        .with_context(|| format!("cannot create {} (it must not exist)", path.display()))?;
-    image.write_pfm(std::io::BufWriter::new(file))?;
-    Ok(())
+    image
+        .save_pfm(path)
+        .with_context(|| format!("cannot create {} (it must not exist)", path.display()))
 }
 
-/// Writes `disp` as an 8-bit PNG, `d * 255 / max_disp`, invalid black; refuses an existing
-/// file.
+/// A disparity image as a false-colour picture: 0 blue through cyan, green and yellow to
+/// `max` red, invalid (non-finite) pixels black.
+pub(super) fn disparity_picture(
+    data: &[f32],
+    width: u32,
+    height: u32,
+    max: f32,
+) -> image::RgbImage {
+    let mut img = image::RgbImage::new(width, height);
+    for (px, d) in img.pixels_mut().zip(data) {
+        if d.is_finite() {
+            *px = image::Rgb(false_colour(d / max.max(1e-6)));
+        }
+    }
+    img
+}
+
+/// Blue (0) through cyan, green and yellow to red (1).
+fn false_colour(t: f32) -> [u8; 3] {
+    let t = t.clamp(0.0, 1.0) * 4.0;
+    let (r, g, b) = match t {
+        t if t < 1.0 => (0.0, t, 1.0),
+        t if t < 2.0 => (0.0, 1.0, 2.0 - t),
+        t if t < 3.0 => (t - 2.0, 1.0, 0.0),
+        t => (1.0, 4.0 - t, 0.0),
+    };
+    [r, g, b].map(|c| (c * 255.0).round() as u8)
+}
+
+/// Writes `disp` as a false-colour PNG (red at `max_disp`, invalid black), refusing an
+/// existing file.
 fn write_png(disp: &Disparity, max_disp: usize, path: &Path) -> anyhow::Result<()> {
     ensure!(!path.exists(), "{} exists", path.display());
-    let scale = 255.0 / max_disp as f32;
-    let bytes = disp
-        .data
-        .iter()
-        .map(|d| {
-            if d.is_finite() {
-                (d * scale).clamp(1.0, 255.0) as u8
-            } else {
-                0
-            }
-        })
-        .collect();
-    image::GrayImage::from_raw(
+    disparity_picture(
+        &disp.data,
         u32::try_from(disp.width)?,
         u32::try_from(disp.height)?,
-        bytes,
+        max_disp as f32,
     )
-    .context("disparity size")?
     .save(path)
     .with_context(|| format!("cannot write {}", path.display()))
 }

@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use iolite_calib::{
-    Intrinsics, Rectification, RectifyCache, Resolution, Side, StereoCalibration, StereoExtrinsics,
-    parse_stereo_disparity_ini,
+    Intrinsics, Rectification, RectifyCache, RectifyMap, Resolution, Side, StereoCalibration,
+    StereoExtrinsics, parse_stereo_disparity_ini,
 };
 use iolite_ports::{
     Bottle, Cloud, CloudHeader, Context, Flow, Image, ImageHeader, ImageInfo, Module, ModuleError,
@@ -114,7 +114,12 @@ pub struct SfmModule {
     stereo_in: Subscriber<Stereo>,
     disp_out: Publisher<Image>,
     cloud_out: Publisher<Cloud>,
+    /// The calibration in use: the configured one, or the default for the last image size.
     calibration: Option<StereoCalibration>,
+    /// Whether `calibration` came from the settings (then other image sizes are refused).
+    configured_calibration: bool,
+    /// The points of the last cloud, kept to reuse their memory.
+    points: Vec<PointXyzRgb>,
     settings: SfmSettings,
     cache: RectifyCache,
     matcher: Option<Matcher>,
@@ -164,11 +169,21 @@ fn load_calibration(s: &SfmSettings) -> Result<Option<StereoCalibration>, SfmMod
 }
 
 impl SfmModule {
-    /// The intrinsics (left, right) for images of `w` x `h`.
-    fn intrinsics(&self, w: u32, h: u32) -> Result<(Intrinsics, Intrinsics), String> {
-        let c = match &self.calibration {
-            Some(c) => *c,
-            None => match (w, h) {
+    /// The intrinsics (left, right) for images of `w` x `h`: the configured calibration, or
+    /// icub-main's default for that size (looked up once per size, not per frame).
+    fn intrinsics(&mut self, w: u32, h: u32) -> Result<(Intrinsics, Intrinsics), String> {
+        let fits = |c: &StereoCalibration| {
+            (c.left.w, c.left.h) == (w, h) && (c.right.w, c.right.h) == (w, h)
+        };
+        if !self.calibration.as_ref().is_some_and(fits) {
+            if self.configured_calibration {
+                let c = self.calibration.as_ref().expect("configured");
+                return Err(format!(
+                    "{w}x{h} images, but the calibration is for {}x{}",
+                    c.left.w, c.left.h
+                ));
+            }
+            self.calibration = Some(match (w, h) {
                 (320, 240) => StereoCalibration::icub(Resolution::Qvga),
                 (640, 480) => StereoCalibration::icub(Resolution::Vga),
                 _ => {
@@ -176,38 +191,17 @@ impl SfmModule {
                         "{w}x{h} images: iCub's default calibration is for 320x240 and 640x480; give a cameras_file"
                     ));
                 }
-            },
-        };
-        if (c.left.w, c.left.h) != (w, h) || (c.right.w, c.right.h) != (w, h) {
-            return Err(format!(
-                "{w}x{h} images, but the calibration is for {}x{}",
-                c.left.w, c.left.h
-            ));
+            });
         }
+        let c = self.calibration.as_ref().expect("set above");
         Ok((c.left, c.right))
-    }
-
-    /// The matcher for images `w` pixels wide, made on the first frame.
-    fn matcher(&mut self, w: u32) -> Result<&mut Matcher, ModuleError> {
-        if self.matcher.is_none() {
-            let max_disp = self
-                .settings
-                .num_disp
-                .unwrap_or(if w <= 320 { 96 } else { 128 });
-            self.matcher = Some(Matcher::new(Params {
-                max_disp,
-                fill_holes: self.settings.fill_holes,
-                ..Params::default()
-            })?);
-        }
-        Ok(self.matcher.as_mut().expect("made above"))
     }
 
     /// Rectifies and matches one frame, keeping its geometry for the RPC.
     fn process(&mut self, h: &StereoHeader, payload: &[u8]) -> Result<Outcome, ModuleError> {
         let (l, r) = (h.left, h.right);
         if !l.is_consistent(payload.len())
-            || !r.is_consistent(payload.len() - l.byte_len().min(payload.len()))
+            || !r.is_consistent(payload.len().saturating_sub(l.byte_len()))
         {
             return Ok(Outcome::Refused(
                 "image layout does not match the payload".into(),
@@ -218,9 +212,15 @@ impl SfmModule {
                 "left and right images differ in size or format".into(),
             ));
         }
-        let format = l.pixel_format();
-        if !matches!(format, Some(PixelFormat::Rgb8 | PixelFormat::Mono8)) {
-            return Ok(Outcome::Refused("images must be rgb or mono".into()));
+        let format = match l.pixel_format() {
+            Some(f @ (PixelFormat::Rgb8 | PixelFormat::Mono8)) => f,
+            _ => return Ok(Outcome::Refused("images must be rgb or mono".into())),
+        };
+        let packed = l.width as usize * format.bytes_per_pixel();
+        if l.row_bytes as usize != packed || r.row_bytes as usize != packed {
+            return Ok(Outcome::Refused(
+                "padded image rows are not supported".into(),
+            ));
         }
         if (l.stamp - r.stamp).abs() > self.settings.max_pair_dt {
             self.stats.dropped_pairs += 1;
@@ -260,46 +260,43 @@ impl SfmModule {
         let rb = &rb[..r.byte_len()];
         let before = self.cache.rebuilds();
         let (lmap, rmap) = self.cache.update(&rect)?;
-        let n = (lmap.width() * lmap.height()) as usize;
-        self.rect_left.resize(n, 0);
-        self.rect_right.resize(n, 0);
-        let packed = |info: &ImageInfo| {
-            info.row_bytes as usize
-                == info.width as usize * format.map_or(1, |f| f.bytes_per_pixel())
-        };
-        if !packed(&l) || !packed(&r) {
-            return Ok(Outcome::Refused(
-                "padded image rows are not supported".into(),
-            ));
-        }
-        if format == Some(PixelFormat::Rgb8) {
+        let (w, hh) = (lmap.width() as usize, lmap.height() as usize);
+        self.rect_left.resize(w * hh, 0);
+        self.rect_right.resize(w * hh, 0);
+        if format == PixelFormat::Rgb8 {
             lmap.remap_rgb_to_gray(lb, l.width, l.height, &mut self.rect_left)?;
             rmap.remap_rgb_to_gray(rb, r.width, r.height, &mut self.rect_right)?;
         } else {
             lmap.remap_gray(lb, l.width, l.height, &mut self.rect_left)?;
             rmap.remap_gray(rb, r.width, r.height, &mut self.rect_right)?;
         }
-        let (w, hh) = (lmap.width() as usize, lmap.height() as usize);
         self.stats.map_rebuilds += self.cache.rebuilds() - before;
-        let left_gray = std::mem::take(&mut self.rect_left);
-        let right_gray = std::mem::take(&mut self.rect_right);
-        let result = (|| -> Result<iolite_stereo::Disparity, ModuleError> {
-            let matcher = self.matcher(l.width)?;
-            Ok(matcher
-                .compute(
-                    &GrayImage::new(w, hh, &left_gray)?,
-                    &GrayImage::new(w, hh, &right_gray)?,
-                )?
-                .clone())
-        })();
-        self.rect_left = left_gray;
-        self.rect_right = right_gray;
-        self.last = Some(Reconstruction::new(rect, result?));
+        if self.matcher.is_none() {
+            // SFM's default range: 96 disparities up to 320 pixels wide, 128 above.
+            let max_disp = self
+                .settings
+                .num_disp
+                .unwrap_or(if l.width <= 320 { 96 } else { 128 });
+            self.matcher = Some(Matcher::new(Params {
+                max_disp,
+                fill_holes: self.settings.fill_holes,
+                ..Params::default()
+            })?);
+        }
+        let matcher = self.matcher.as_mut().expect("made above");
+        let disparity = matcher.compute(
+            &GrayImage::new(w, hh, &self.rect_left)?,
+            &GrayImage::new(w, hh, &self.rect_right)?,
+        )?;
+        match &mut self.last {
+            Some(last) => last.replace(rect, disparity),
+            None => self.last = Some(Reconstruction::new(rect, disparity.clone())),
+        }
         Ok(Outcome::Matched)
     }
 
     /// Publishes the disparity and the cloud of the last frame.
-    fn publish(&self, h: &StereoHeader, payload: &[u8]) -> Result<(), ModuleError> {
+    fn publish(&mut self, h: &StereoHeader, payload: &[u8]) -> Result<(), ModuleError> {
         let Some(rec) = &self.last else {
             return Ok(());
         };
@@ -320,59 +317,21 @@ impl SfmModule {
         if !self.settings.publish_cloud {
             return Ok(());
         }
-        let points = self.cloud(rec, h, payload);
-        let mut loan = self.cloud_out.loan(points.len())?;
-        loan.payload_mut().copy_from_slice(&points);
+        fill_cloud(
+            rec,
+            self.cache.map(Side::Left),
+            h,
+            payload,
+            &mut self.points,
+        );
+        let mut loan = self.cloud_out.loan(self.points.len())?;
+        loan.payload_mut().copy_from_slice(&self.points);
         *loan.header_mut() = CloudHeader {
             envelope: h.envelope,
         };
         loan.set_envelope(h.envelope);
         loan.send()?;
         Ok(())
-    }
-
-    /// The root-frame points of every valid rectified pixel, coloured from the left image
-    /// at the pixel the rectification sampled.
-    fn cloud(&self, rec: &Reconstruction, h: &StereoHeader, payload: &[u8]) -> Vec<PointXyzRgb> {
-        let disp = rec.disparity();
-        let map = self.cache.map(Side::Left);
-        let rgb = h.left.pixel_format() == Some(PixelFormat::Rgb8);
-        let (lw, lh) = (h.left.width as usize, h.left.height as usize);
-        let colour = |u: usize, v: usize| -> [u8; 3] {
-            let Some((x, y)) = map.and_then(|m| m.source(u as u32, v as u32)) else {
-                return [0; 3];
-            };
-            let (x, y) = (x.round() as usize, y.round() as usize);
-            if x >= lw || y >= lh {
-                return [0; 3];
-            }
-            if rgb {
-                let i = 3 * (y * lw + x);
-                [payload[i], payload[i + 1], payload[i + 2]]
-            } else {
-                [payload[y * lw + x]; 3]
-            }
-        };
-        let mut points = Vec::with_capacity(disp.data.len() / 2);
-        for v in 0..disp.height {
-            for u in 0..disp.width {
-                let Some(p) = rec.rectified_point(u as f64, v as f64) else {
-                    continue;
-                };
-                let root = rec.rectification().left * p;
-                let [r, g, b] = colour(u, v);
-                points.push(PointXyzRgb {
-                    x: root.x as f32,
-                    y: root.y as f32,
-                    z: root.z as f32,
-                    r,
-                    g,
-                    b,
-                    pad: 0,
-                });
-            }
-        }
-        points
     }
 
     fn answer(&mut self, cmd: SfmCommand) -> Bottle {
@@ -490,6 +449,54 @@ impl SfmModule {
     }
 }
 
+/// Fills `points` with the root-frame points of every valid rectified pixel, coloured from
+/// the left image at the pixel the rectification `map` sampled.
+fn fill_cloud(
+    rec: &Reconstruction,
+    map: Option<&RectifyMap>,
+    h: &StereoHeader,
+    payload: &[u8],
+    points: &mut Vec<PointXyzRgb>,
+) {
+    let disp = rec.disparity();
+    let rgb = h.left.pixel_format() == Some(PixelFormat::Rgb8);
+    let (lw, lh) = (h.left.width as usize, h.left.height as usize);
+    let colour = |u: usize, v: usize| -> [u8; 3] {
+        let Some((x, y)) = map.and_then(|m| m.source(u as u32, v as u32)) else {
+            return [0; 3];
+        };
+        let (x, y) = (x.round() as usize, y.round() as usize);
+        if x >= lw || y >= lh {
+            return [0; 3];
+        }
+        if rgb {
+            let i = 3 * (y * lw + x);
+            [payload[i], payload[i + 1], payload[i + 2]]
+        } else {
+            [payload[y * lw + x]; 3]
+        }
+    };
+    points.clear();
+    for v in 0..disp.height {
+        for u in 0..disp.width {
+            let Some(p) = rec.rectified_point(u as f64, v as f64) else {
+                continue;
+            };
+            let root = rec.rectification().left * p;
+            let [r, g, b] = colour(u, v);
+            points.push(PointXyzRgb {
+                x: root.x as f32,
+                y: root.y as f32,
+                z: root.z as f32,
+                r,
+                g,
+                b,
+                pad: 0,
+            });
+        }
+    }
+}
+
 impl Module for SfmModule {
     type Settings = SfmSettings;
 
@@ -521,7 +528,9 @@ impl Module for SfmModule {
                 .publisher::<Cloud>(ctx.port("/cloud:o")?.as_str())?
                 .initial_len(640 * 480)
                 .create()?,
+            configured_calibration: calibration.is_some(),
             calibration,
+            points: Vec::new(),
             cache: RectifyCache::new(s.apply_distortion),
             settings: s,
             matcher: None,

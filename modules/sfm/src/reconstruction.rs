@@ -41,6 +41,14 @@ impl Reconstruction {
         Self { rect, disparity }
     }
 
+    /// Makes this the geometry of the next frame, reusing the disparity's memory.
+    pub fn replace(&mut self, rect: Rectification, disparity: &Disparity) {
+        self.rect = rect;
+        self.disparity.width = disparity.width;
+        self.disparity.height = disparity.height;
+        self.disparity.data.clone_from(&disparity.data);
+    }
+
     /// The rectification of the frame.
     pub fn rectification(&self) -> &Rectification {
         &self.rect
