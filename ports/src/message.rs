@@ -10,13 +10,45 @@
 //! |---|---|---|---|
 //! | [`Image`] | `iolite::ImageHeader` | 0: envelope, 16: width u32, 20: height u32, 24: format u32, 28: row_bytes u32 (32 B) | `u8`, `row_bytes * height` |
 //! | [`Stereo`] | `iolite::StereoHeader` | 0: envelope, 16: left [`ImageInfo`], 40: right [`ImageInfo`], 64: head [f64; 6] (deg), 112: torso [f64; 3] (deg), 136: head_stamp f64, 144: torso_stamp f64 (152 B) | `u8`: left rows then right rows |
-//! | [`Cloud`] | `iolite::CloudHeader` | 0: envelope (16 B) | [`PointXyzRgb`], 16 B each |
+//! | [`Cloud`] | `iolite::CloudHeader` | 0: envelope, 16: view [`CameraView`] (152 B) | [`PointXyzRgb`], 16 B each |
 //! | [`Joints`] | `iolite::JointsHeader` | 0: envelope (16 B) | `f64`, one per joint |
-//! | [`Blobs`] | `iolite::BlobsHeader` | 0: envelope, 16: width u32, 20: height u32 (24 B) | [`Blob`], 32 B each |
+//! | [`Blobs`] | `iolite::BlobsHeader` | 0: envelope, 16: width u32, 20: height u32 (24 B) | [`Blob`], 40 B each |
 //! | [`BottleText`] | `iolite::BottleHeader` | 0: envelope (16 B) | `u8`, a Bottle in YARP text form (UTF-8) |
 //!
 //! [`Envelope`] is `seq u64` at 0 and `stamp f64` (seconds) at 8. [`ImageInfo`] is
-//! `stamp f64, width u32, height u32, format u32, row_bytes u32` (24 B).
+//! `stamp f64, width u32, height u32, format u32, row_bytes u32` (24 B). [`CameraView`] is
+//! `rotation [f64; 9]` (row-major, camera to root) at 0, `translation [f64; 3]` at 72, `fx fy
+//! cx cy f64` at 96, `width u32` at 128, `height u32` at 132 (136 B). [`Blob`] is `tlx tly brx
+//! bry f64` at 0, `id u32` at 32, `area u32` at 36 (40 B).
+//!
+//! ## The segmentation contract
+//!
+//! `lbp-extract` and `mask-segmentation` publish the same three things, so either can feed
+//! what comes after them (the manager, the grasp planner, a viewer) unchanged:
+//!
+//! - **`<name>/blobs:o`**, a [`Blobs`] message per processed frame: one [`Blob`] per object
+//!   (its box in pixels of the left camera image, as lbpExtract's `(tlx tly brx bry)`, plus its
+//!   `id` in the label image and its `area` in pixels), in increasing `id` order. A frame with
+//!   no object publishes an **empty list** (lbpExtract published nothing and left the reader to
+//!   time out). Its Bottle form ([`blobs_bottle`]) is lbpExtract's `((tlx tly brx bry) ...)`
+//!   with the id as a fifth element, which readers of the four-number form ignore, and `empty`
+//!   for no blob.
+//! - **`<name>/labels:o`**, an [`Image`] in [`PixelFormat::Mono8`] of the size of the left
+//!   camera image: the blob `id` of every pixel, 0 for the background. Ids run 1 to 255.
+//! - Both carry the **envelope of the left image** they were computed from (lbpExtract sent a
+//!   blank stamp), so a reader pairs them with the image, the `sfm` cloud and each other by
+//!   `seq` and `stamp`.
+//! - RPC on **`<name>/rpc`**: `get_component_around u v` answers the pixels of the blob at
+//!   (u, v) as `((u v) ...)` (lbpExtract's reply; empty when the pixel is background),
+//!   `get_blob u v` answers that blob's `id` and box, and `get_mask id` its pixels as
+//!   run-length rows `((v u_start u_end) ...)`.
+//!
+//! **An object's 3D points.** The `sfm` cloud ([`Cloud`] on `/SFM/cloud:o`) carries the
+//! [`CameraView`] of the left camera it was seen from. A consumer cuts one object's points out
+//! of it by projecting each point into the left image ([`CameraView::project`]) and keeping
+//! those whose pixel has the blob's id in the label image of the same envelope: no RPC, no
+//! copy of the cloud. The original's way also works: `get_component_around u v` for the
+//! pixels, then `Points u1 v1 ...` on `/SFM/rpc` for their root-frame points.
 
 use std::fmt::Debug;
 
@@ -197,6 +229,72 @@ pub struct StereoHeader {
 pub struct CloudHeader {
     /// Sequence number and capture time of the data the cloud came from.
     pub envelope: Envelope,
+    /// The camera the points were seen from (for `sfm`, the left camera of that frame), to
+    /// project them back into its image; all zero ([`CameraView::is_known`] false) when the
+    /// cloud has no camera.
+    pub view: CameraView,
+}
+
+/// A pinhole camera: its pose in the cloud's frame and its intrinsics, so a point of the
+/// cloud can be projected into the camera's image (PCL keeps a cloud's sensor origin the
+/// same way).
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct CameraView {
+    /// Rotation from the camera frame (z forward, x right, y down) to the cloud's frame,
+    /// row-major.
+    pub rotation: [f64; 9],
+    /// The camera centre in the cloud's frame, metres.
+    pub translation: [f64; 3],
+    /// Focal length along x, pixels.
+    pub fx: f64,
+    /// Focal length along y, pixels.
+    pub fy: f64,
+    /// Principal point x, pixels.
+    pub cx: f64,
+    /// Principal point y, pixels.
+    pub cy: f64,
+    /// Image width, pixels (0: no camera).
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+}
+
+impl CameraView {
+    /// Whether the view describes a camera (a non-empty image and positive focal lengths).
+    pub fn is_known(&self) -> bool {
+        self.width > 0 && self.height > 0 && self.fx > 0.0 && self.fy > 0.0
+    }
+
+    /// The pixel (u, v) at which the camera sees point `p` (the cloud's frame), ignoring lens
+    /// distortion; `None` for a point behind the camera, a non-finite one or an unknown view.
+    /// The pixel may lie outside the image.
+    pub fn project(&self, p: [f32; 3]) -> Option<(f64, f64)> {
+        if !self.is_known() {
+            return None;
+        }
+        let r = &self.rotation;
+        let d = [
+            f64::from(p[0]) - self.translation[0],
+            f64::from(p[1]) - self.translation[1],
+            f64::from(p[2]) - self.translation[2],
+        ];
+        // Camera coordinates: the transposed rotation times the offset from the centre.
+        let x = r[0] * d[0] + r[3] * d[1] + r[6] * d[2];
+        let y = r[1] * d[0] + r[4] * d[1] + r[7] * d[2];
+        let z = r[2] * d[0] + r[5] * d[1] + r[8] * d[2];
+        (z > 0.0 && x.is_finite() && y.is_finite())
+            .then(|| (self.fx * x / z + self.cx, self.fy * y / z + self.cy))
+    }
+
+    /// The image pixel (column, row) containing the projection of `p`, `None` outside the
+    /// image (see [`CameraView::project`]).
+    pub fn pixel(&self, p: [f32; 3]) -> Option<(u32, u32)> {
+        let (u, v) = self.project(p)?;
+        let (u, v) = (u.round(), v.round());
+        (u >= 0.0 && v >= 0.0 && u < f64::from(self.width) && v < f64::from(self.height))
+            .then_some((u as u32, v as u32))
+    }
 }
 
 /// One point of a [`Cloud`]: position in metres (root frame unless a port says otherwise)
@@ -242,7 +340,8 @@ pub struct BlobsHeader {
     pub height: u32,
 }
 
-/// A blob's bounding box in image pixels, as lbpExtract's `(tlx tly brx bry)`.
+/// One object found by a segmentation module: its bounding box in image pixels, as
+/// lbpExtract's `(tlx tly brx bry)`, its id in the label image and its area.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct Blob {
@@ -254,6 +353,32 @@ pub struct Blob {
     pub brx: f64,
     /// Bottom-right y.
     pub bry: f64,
+    /// The blob's value in the label image (1 to 255).
+    pub id: u32,
+    /// Pixels of the blob in the label image.
+    pub area: u32,
+}
+
+/// The Bottle form of a blob list: lbpExtract's `((tlx tly brx bry) ...)` with each blob's id
+/// as a fifth element, or the single word `empty` for no blob (as IOL's manager reads it).
+pub fn blobs_bottle(blobs: &[Blob]) -> crate::Bottle {
+    use crate::{Bottle, Value};
+    if blobs.is_empty() {
+        return Bottle::new().with(Value::String("empty".into()));
+    }
+    blobs
+        .iter()
+        .map(|b| {
+            Value::List(
+                Bottle::new()
+                    .with(b.tlx)
+                    .with(b.tly)
+                    .with(b.brx)
+                    .with(b.bry)
+                    .with(Value::Int(i64::from(b.id))),
+            )
+        })
+        .collect()
 }
 
 /// Header of a [`BottleText`] message.
@@ -410,9 +535,56 @@ mod tests {
         assert_eq!(offset_of!(StereoHeader, head_stamp), 136);
         assert_eq!(size_of::<StereoHeader>(), 152);
         assert_eq!(size_of::<PointXyzRgb>(), 16);
-        assert_eq!(size_of::<Blob>(), 32);
+        assert_eq!(size_of::<Blob>(), 40);
+        assert_eq!(offset_of!(Blob, id), 32);
+        assert_eq!(offset_of!(Blob, area), 36);
+        assert_eq!(size_of::<CameraView>(), 136);
+        assert_eq!(offset_of!(CameraView, translation), 72);
+        assert_eq!(offset_of!(CameraView, fx), 96);
+        assert_eq!(offset_of!(CameraView, width), 128);
+        assert_eq!(offset_of!(CloudHeader, view), 16);
+        assert_eq!(size_of::<CloudHeader>(), 152);
         assert_eq!(size_of::<BlobsHeader>(), 24);
         assert_eq!(align_of::<StereoHeader>(), 8);
+    }
+
+    #[test]
+    fn a_camera_view_projects_its_optical_axis_to_the_principal_point() {
+        // A camera at (1, 0, 0) looking along root -x: camera z = -x, camera x = +y,
+        // camera y = -z (columns of the rotation are the camera axes in root).
+        let view = CameraView {
+            rotation: [0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0, -1.0, 0.0],
+            translation: [1.0, 0.0, 0.0],
+            fx: 200.0,
+            fy: 200.0,
+            cx: 160.0,
+            cy: 120.0,
+            width: 320,
+            height: 240,
+        };
+        assert_eq!(view.project([0.0, 0.0, 0.0]), Some((160.0, 120.0)));
+        // 0.1 m to the right (root +y) at 1 m depth: 20 px to the right.
+        assert_eq!(view.pixel([0.0, 0.1, 0.0]), Some((180, 120)));
+        // 0.1 m up (root +z): 20 px up.
+        assert_eq!(view.pixel([0.0, 0.0, 0.1]), Some((160, 100)));
+        assert_eq!(view.project([2.0, 0.0, 0.0]), None, "behind the camera");
+        assert_eq!(view.project([f32::NAN, 0.0, 0.0]), None);
+        assert_eq!(view.pixel([0.0, 5.0, 0.0]), None, "outside the image");
+        assert_eq!(CameraView::default().project([0.0, 0.0, -1.0]), None);
+    }
+
+    #[test]
+    fn blob_lists_print_in_lbpextract_form_with_their_ids() {
+        let blob = Blob {
+            tlx: 10.0,
+            tly: 20.0,
+            brx: 30.0,
+            bry: 40.0,
+            id: 3,
+            area: 99,
+        };
+        assert_eq!(blobs_bottle(&[blob]).to_string(), "(10.0 20.0 30.0 40.0 3)");
+        assert_eq!(blobs_bottle(&[]).to_string(), "empty");
     }
 
     #[test]

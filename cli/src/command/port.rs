@@ -8,7 +8,7 @@ use anyhow::{Context as _, bail};
 use iolite_ports::{
     Blobs, Bottle, BottleHeader, BottleText, Cloud, Domain, Image, Joints, JointsHeader, Message,
     MessageKind, PortError, PortName, PortRole, PublisherBuilder, Received, RpcClient, Stereo,
-    SubscriberBuilder,
+    SubscriberBuilder, blobs_bottle,
 };
 
 use crate::cli::PortCommand;
@@ -133,14 +133,7 @@ impl Describe for Cloud {
 
 impl Describe for Blobs {
     fn describe(m: &Received<Self>) -> String {
-        if m.payload().is_empty() {
-            return "[empty]".into();
-        }
-        m.payload()
-            .iter()
-            .map(|b| format!("({} {} {} {})", b.tlx, b.tly, b.brx, b.bry))
-            .collect::<Vec<_>>()
-            .join(" ")
+        blobs_bottle(m.payload()).to_string()
     }
 }
 

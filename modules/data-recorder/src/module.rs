@@ -4,8 +4,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use iolite_ports::{
-    Blobs, Bottle, BottleText, Context, Flow, Image, Joints, Message, MessageKind, Module,
-    ModuleError, PixelFormat, PortRole, Received, Reply, Subscriber, Value, Vocab,
+    Blobs, Bottle, blobs_bottle, BottleText, Context, Flow, Image, Joints, Message, MessageKind, Module,
+    ModuleError, PixelFormat, PortRole, Received, Reply, Subscriber, Value,
 };
 use iolite_recording::{Frame, ImageFileFormat, PartKind, PartWriter, RecordingWriter};
 use serde::{Deserialize, Deserializer, Serialize};
@@ -197,20 +197,7 @@ fn drain_track(track: &mut Track) -> Result<usize, RecorderError> {
                 Ok(w.write_bottle(seq, t, text.trim())?)
             })?,
             Input::Blobs(s) => write_one(s, writer, |m, w, seq, t| {
-                let mut b = Bottle::new();
-                if m.payload().is_empty() {
-                    b.push(Value::Vocab(Vocab::new_const("empt")));
-                }
-                for blob in m.payload() {
-                    b.push(
-                        Bottle::new()
-                            .with(blob.tlx)
-                            .with(blob.tly)
-                            .with(blob.brx)
-                            .with(blob.bry),
-                    );
-                }
-                Ok(w.write_bottle(seq, t, &b.to_string())?)
+                Ok(w.write_bottle(seq, t, &blobs_bottle(m.payload()).to_string())?)
             })?,
         };
         let Some(seq) = seq else { break };

@@ -21,8 +21,10 @@
 //! [`reconstruction`]).
 
 pub mod module;
+pub mod pipeline;
 pub mod reconstruction;
 pub mod rpc;
 
 pub use module::{SfmModule, SfmSettings};
+pub use pipeline::{Outcome, SfmModuleError, SfmStats, StereoPipeline, camera_view};
 pub use reconstruction::{CameraFrame, Reconstruction};
