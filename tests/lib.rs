@@ -7,12 +7,14 @@
 
 mod util;
 
-mod issue_2_ports;
-mod issue_2_recording;
-mod issue_2_rpc;
-mod issue_2_run;
-mod issue_3_gaze;
-mod issue_3_reachability;
-mod issue_3_solver;
-mod issue_4_sim;
-mod issue_5_sfm;
+mod cartesian_solver;
+mod gaze_ctrl;
+mod ports_publish_subscribe;
+mod python_mask_publisher;
+mod reachability;
+mod record_and_replay;
+mod rpc_round_trips;
+mod run_application;
+mod segmentation;
+mod sfm;
+mod sim_recordings;

@@ -33,6 +33,9 @@ pub enum Command {
     Disparity(DisparityArgs),
     /// Bad-pixel rates and throughput of sfm's matcher on a Middlebury 2003 style dataset.
     EvalStereo(EvalStereoArgs),
+    /// Score a segmentation method on `iolite sim` recordings with ground-truth labels:
+    /// mean IoU, missed and merged objects, time per frame.
+    EvalSeg(EvalSegArgs),
     /// Render a synthetic iCub recording (yarpdataplayer folder) with ground truth.
     Sim(SimArgs),
     /// Benchmarks.
@@ -128,6 +131,45 @@ pub struct EvalStereoArgs {
     #[arg(long, default_value_t = 7)]
     pub repeat: usize,
     /// Write every disparity as PFM and PNG into this folder.
+    #[arg(long)]
+    pub save_dir: Option<PathBuf>,
+}
+
+/// The segmentation methods `iolite eval-seg` scores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SegmentationMethod {
+    /// `lbp-extract`: LBP texture and a graph-based segmentation of the left image.
+    Lbp,
+    /// `mask-segmentation`'s geometric source: table plane and 3D clusters of the sfm cloud.
+    Mask,
+}
+
+impl SegmentationMethod {
+    /// The name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Lbp => "lbp",
+            Self::Mask => "mask",
+        }
+    }
+}
+
+/// `iolite eval-seg`
+#[derive(Debug, Args)]
+pub struct EvalSegArgs {
+    /// A recording made by `iolite sim` (with ground_truth/), or a folder of them.
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// The method.
+    #[arg(long, value_enum, default_value = "mask")]
+    pub segmentation: SegmentationMethod,
+    /// The method's settings (RON): lbp-extract's or the geometric source's.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Score at most this many frames of each recording.
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Write `<scene>-<method>.png` (the labels of the first frame over its left image) here.
     #[arg(long)]
     pub save_dir: Option<PathBuf>,
 }

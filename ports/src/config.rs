@@ -6,9 +6,9 @@
 
 use std::path::{Path, PathBuf};
 
-use ron::Value;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
+use serde_json::Value as Json;
 use thiserror::Error;
 
 /// A configuration problem, with the file and position or the offending flag.
@@ -265,7 +265,7 @@ pub fn load_settings<T>(
 where
     T: Serialize + DeserializeOwned + Default,
 {
-    let mut value = match file {
+    let base: T = match file {
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
                 path: path.to_owned(),
@@ -273,11 +273,21 @@ where
             })?;
             parse_file::<T>(&text, path)?
         }
-        None => Value::Map(ron::Map::new()),
+        None => T::default(),
     };
-    if overrides.is_empty() && file.is_none() {
-        return Ok(T::default());
+    if overrides.is_empty() {
+        return Ok(base);
     }
+    // Overrides are merged in JSON, which keeps what RON's own value type loses (enum
+    // variants, tuples): the settings are written out, changed, and read back.
+    let fail = |key: &str, raw: &str, message: String| ConfigError::Override {
+        key: key.to_owned(),
+        value: raw.to_owned(),
+        message,
+    };
+    let (last_key, last_raw) = overrides.last().expect("not empty");
+    let mut value =
+        serde_json::to_value(&base).map_err(|e| fail(last_key, last_raw, e.to_string()))?;
     for (i, (key, raw)) in overrides.iter().enumerate() {
         // A key given several times (`--port /a --port /b`) becomes a list.
         let same: Vec<&String> = overrides
@@ -289,74 +299,77 @@ where
             continue;
         }
         let v = if same.len() > 1 {
-            Value::Seq(same.iter().map(|v| override_value(v)).collect())
+            Json::Array(same.iter().map(|v| override_value(v)).collect())
         } else {
             override_value(raw)
         };
-        set_path(&mut value, key, v).map_err(|message| ConfigError::Override {
-            key: key.clone(),
-            value: raw.clone(),
-            message,
-        })?;
+        set_path(&mut value, key, v).map_err(|message| fail(key, raw, message))?;
     }
-    let text = struct_text(&value).map_err(|e| ConfigError::Args(e.to_string()))?;
-    let merged: Result<T, _> = ron_options().from_str(&text);
-    merged.map_err(|e| match overrides.last() {
-        Some((key, raw)) => ConfigError::Override {
-            key: key.clone(),
-            value: raw.clone(),
-            message: e.to_string(),
-        },
-        None => ConfigError::Syntax {
-            path: file.map(Path::to_owned).unwrap_or_default(),
-            line: 1,
-            column: 1,
-            message: e.to_string(),
-        },
-    })
+    serde_json::from_value(value).map_err(|e| fail(last_key, last_raw, e.to_string()))
 }
 
-/// Checks the file against `T` (for positioned errors), then returns it as a RON value.
-fn parse_file<T: DeserializeOwned>(text: &str, path: &Path) -> Result<Value, ConfigError> {
-    let positioned = |e: ron::error::SpannedError| ConfigError::Syntax {
-        path: path.to_owned(),
-        line: e.span.start.line,
-        column: e.span.start.col,
-        message: e.code.to_string(),
+/// `settings` with one key (`a` or `a.b` for a nested field) set from its text, as
+/// `--key value` sets it: what a module's RPC `set key value` does.
+///
+/// # Errors
+/// [`ConfigError::Override`] for an unknown key or a value of the wrong type.
+///
+/// # Example
+/// ```
+/// #[derive(Debug, Default, serde::Serialize, serde::Deserialize, PartialEq)]
+/// #[serde(default, deny_unknown_fields)]
+/// struct Settings { min_area: u32, name: String }
+///
+/// let s = iolite_ports::with_setting(&Settings::default(), "min_area", "250")?;
+/// assert_eq!(s.min_area, 250);
+/// assert_eq!(iolite_ports::setting_text(&s, "min_area").as_deref(), Some("250"));
+/// assert!(iolite_ports::with_setting(&s, "max_area", "1").is_err());
+/// # Ok::<(), iolite_ports::ConfigError>(())
+/// ```
+pub fn with_setting<T>(settings: &T, key: &str, raw: &str) -> Result<T, ConfigError>
+where
+    T: Serialize + DeserializeOwned,
+{
+    let fail = |message: String| ConfigError::Override {
+        key: key.to_owned(),
+        value: raw.to_owned(),
+        message,
     };
-    ron_options().from_str::<T>(text).map_err(positioned)?;
-    let value: Value = ron_options().from_str(text).map_err(positioned)?;
-    match value {
-        Value::Map(_) => Ok(value),
-        _ => Err(ConfigError::Syntax {
-            path: path.to_owned(),
-            line: 1,
-            column: 1,
-            message: "expected a struct of settings, `(key: value, ...)`".into(),
-        }),
+    let mut value = serde_json::to_value(settings).map_err(|e| fail(e.to_string()))?;
+    let known = key
+        .split('.')
+        .try_fold(&value, |node, part| node.get(part))
+        .is_some();
+    if !known {
+        return Err(fail("no such setting".into()));
     }
+    set_path(&mut value, key, override_value(raw)).map_err(fail)?;
+    serde_json::from_value(value).map_err(|e| fail(e.to_string()))
 }
 
-/// Writes a merged value back as RON, maps with word keys as structs `(key: value)`.
-fn struct_text(value: &Value) -> Result<String, ron::Error> {
-    Ok(match value {
-        Value::Map(map) if map.keys().all(|k| matches!(k, Value::String(_))) => {
-            let mut fields = Vec::new();
-            for (k, v) in map.iter() {
-                let Value::String(k) = k else {
-                    unreachable!("checked above")
-                };
-                fields.push(format!("{k}: {}", struct_text(v)?));
-            }
-            format!("({})", fields.join(", "))
-        }
-        Value::Seq(items) => {
-            let items: Result<Vec<String>, _> = items.iter().map(struct_text).collect();
-            format!("[{}]", items?.join(", "))
-        }
-        Value::Option(Some(inner)) => format!("Some({})", struct_text(inner)?),
-        other => ron::to_string(other)?,
+/// The text of one setting (`a` or `a.b`), `None` for an unknown key: what a module's RPC
+/// `get key` answers. Numbers and words are plain, text is quoted, groups are JSON.
+pub fn setting_text<T: Serialize>(settings: &T, key: &str) -> Option<String> {
+    let value = serde_json::to_value(settings).ok()?;
+    let node = key
+        .split('.')
+        .try_fold(&value, |node, part| node.get(part))?;
+    Some(match node {
+        Json::Null => "None".to_owned(),
+        other => other.to_string(),
     })
+}
+
+/// Reads the file as `T`, errors positioned as path:line:column.
+fn parse_file<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, ConfigError> {
+    ron_options()
+        .from_str::<T>(text)
+        .map_err(|e| ConfigError::Syntax {
+            path: path.to_owned(),
+            line: e.span.start.line,
+            column: e.span.start.col,
+            message: e.code.to_string(),
+        })
 }
 
 /// RON as iolite reads it: optional settings are written without `Some(..)`.
@@ -364,36 +377,29 @@ fn ron_options() -> ron::Options {
     ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
 }
 
-fn override_value(raw: &str) -> Value {
-    let looks_ron = raw == "true"
-        || raw == "false"
-        || raw.starts_with(['[', '(', '"', '-', '+', '.'])
-        || raw.starts_with(|c: char| c.is_ascii_digit());
-    if looks_ron && let Ok(v) = ron::from_str::<Value>(raw) {
-        return v;
-    }
-    Value::String(raw.to_owned())
+/// An override's value: JSON if it reads as JSON (numbers, `true`, `[1, 2]`, `"text"`),
+/// else the text itself (a word, a path, an enum variant).
+fn override_value(raw: &str) -> Json {
+    serde_json::from_str(raw).unwrap_or_else(|_| Json::String(raw.to_owned()))
 }
 
-fn set_path(root: &mut Value, key: &str, value: Value) -> Result<(), String> {
+fn set_path(root: &mut Json, key: &str, value: Json) -> Result<(), String> {
     let mut node = root;
     let parts: Vec<&str> = key.split('.').collect();
     for (i, part) in parts.iter().enumerate() {
         if part.is_empty() {
             return Err("empty key segment".into());
         }
-        let Value::Map(map) = node else {
+        let Json::Object(map) = node else {
             return Err(format!("{} is not a struct", parts[..i].join(".")));
         };
-        let k = Value::String((*part).to_owned());
         if i + 1 == parts.len() {
-            map.insert(k, value);
+            map.insert((*part).to_owned(), value);
             return Ok(());
         }
-        if map.get(&k).is_none() {
-            map.insert(k.clone(), Value::Map(ron::Map::new()));
-        }
-        node = map.get_mut(&k).expect("the key was just inserted");
+        node = map
+            .entry((*part).to_owned())
+            .or_insert_with(|| Json::Object(Default::default()));
     }
     Ok(())
 }

@@ -56,13 +56,15 @@ mod runtime;
 mod stream;
 
 pub use bottle::{Bottle, ParseBottleError, Value, Vocab};
-pub use config::{ConfigError, ModuleArgs, ResourceFinder, load_settings};
+pub use config::{
+    ConfigError, ModuleArgs, ResourceFinder, load_settings, setting_text, with_setting,
+};
 pub use domain::{Domain, MAX_DOMAIN_LEN, PortInfo, PortRole};
 pub use error::{PortError, PortErrorKind, TransportError};
 pub use message::{
     Blob, Blobs, BlobsHeader, BottleHeader, BottleText, CameraView, Cloud, CloudHeader, Envelope,
-    Image, ImageHeader, ImageInfo, Joints, JointsHeader, Message, MessageKind, PixelFormat, PointXyzRgb,
-    Stereo, StereoHeader, blobs_bottle,
+    Image, ImageHeader, ImageInfo, Joints, JointsHeader, Message, MessageKind, PixelFormat,
+    PointXyzRgb, Stereo, StereoHeader, blobs_bottle,
 };
 pub use name::{MAX_PORT_NAME_LEN, ModuleName, PortName, PortNameError, PortNameErrorKind};
 pub use rpc::{MAX_MESSAGE_BYTES, RpcClient, RpcServer, nack};

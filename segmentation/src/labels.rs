@@ -26,6 +26,13 @@ pub enum SegmentationError {
     /// The input cannot be segmented, for this reason.
     #[error("{0}")]
     Input(String),
+    /// An ONNX model could not be read, planned or run: tract's reason (the `onnx` source).
+    #[error("onnx model: {0}")]
+    Model(String),
+    /// An ONNX model's outputs do not fit the configured layout (count, shape, type, NaN or
+    /// infinite values), for this reason (the `onnx` source).
+    #[error("onnx model output: {0}")]
+    ModelOutput(String),
 }
 
 /// One blob id a pixel (row-major, 0 = background), the size of the image it labels.
@@ -358,13 +365,13 @@ mod tests {
         assert_eq!(blobs.len(), 2);
         assert_eq!((blobs[0].id, blobs[0].area, blobs[0].tlx), (1, 60, 2.0));
         assert_eq!((blobs[1].id, blobs[1].area, blobs[1].tlx), (2, 100, 20.0));
-        let small_only = BlobFilter {
-            max_area: 80,
-            ..f
-        };
+        let small_only = BlobFilter { max_area: 80, ..f };
         assert_eq!(small_only.apply(w, h, &r).unwrap().blobs().len(), 1);
         let low = BlobFilter { top_bound: 12, ..f };
-        assert!(low.apply(w, h, &r).unwrap().blobs().is_empty(), "centroids at row 9.5");
+        assert!(
+            low.apply(w, h, &r).unwrap().blobs().is_empty(),
+            "centroids at row 9.5"
+        );
     }
 
     #[test]
@@ -379,7 +386,10 @@ mod tests {
         };
         let labels = f.apply(w, h, &r).unwrap();
         let b = f.report(&labels);
-        assert_eq!((b[0].tlx, b[0].tly, b[0].brx, b[0].bry), (3.0, 3.0, 11.0, 18.0));
+        assert_eq!(
+            (b[0].tlx, b[0].tly, b[0].brx, b[0].bry),
+            (3.0, 3.0, 11.0, 18.0)
+        );
         assert_eq!(b[0].area, 60, "the area is the label image's");
     }
 

@@ -10,8 +10,18 @@
 //!   `bbOffset`).
 //! - [`segmenter`]: what every method takes (the left image, optionally the `sfm` cloud with
 //!   its camera) and the [`Segmenter`] trait they implement.
+//! - [`geometric`]: instance masks from the `sfm` cloud with no model: table plane
+//!   (RANSAC), Euclidean clustering (k-d tree) of what stands on it, projected back into the
+//!   image, holes of untextured objects filled.
+//! - [`lbp`]: the `lbp-extract` method, objects as what differs from the table in texture
+//!   and colour, cut out by a graph cut ([`LbpSegmenter`], [`LbpSettings`]).
+//! - [`output`]: the contract on ports ([`SegmentationOutput`]: `<name>/blobs:o`,
+//!   `<name>/labels:o` and the RPC words that read them), shared by both modules.
 //! - [`eval`]: scores a label image against ground truth: IoU per object matched by best
 //!   overlap, missed and merged objects.
+//! - `onnx` (feature `onnx`, on by default): any instance-segmentation ONNX model run with
+//!   tract, Mask R-CNN or YOLO-seg outputs decoded into a region map for the [`BlobFilter`]
+//!   (`OnnxSegmenter`, `OnnxOptions`).
 //!
 //! ```
 //! use iolite_segmentation::{BlobFilter, LabelImage};
@@ -33,9 +43,19 @@
 //! ```
 
 pub mod eval;
+pub mod geometric;
 pub mod labels;
+pub mod lbp;
+#[cfg(feature = "onnx")]
+pub mod onnx;
+pub mod output;
 pub mod segmenter;
 
 pub use eval::{FrameScore, ObjectScore, Score, score_frame};
+pub use geometric::{GeometricReport, GeometricSegmenter, GeometricSettings, Plane};
 pub use labels::{BlobFilter, LabelImage, MAX_BLOBS, SegmentationError};
-pub use segmenter::{CloudInput, RgbImage, SegmentationInput, Segmenter};
+pub use lbp::{LbpSegmenter, LbpSettings};
+#[cfg(feature = "onnx")]
+pub use onnx::{OnnxDetections, OnnxInstance, OnnxLayout, OnnxOptions, OnnxSegmenter};
+pub use output::{OutputStats, SegmentationOutput, SettingCommand, parse_setting};
+pub use segmenter::{CloudInput, RgbImage, SegmentationInput, Segmenter, packed_rgb};

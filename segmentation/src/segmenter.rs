@@ -1,7 +1,7 @@
 //! What a segmenter takes and gives: the left camera image (and, for the geometric method,
 //! the `sfm` cloud seen from it) in, a [`LabelImage`] of that image out.
 
-use iolite_ports::{CameraView, PointXyzRgb};
+use iolite_ports::{CameraView, ImageInfo, PixelFormat, PointXyzRgb};
 
 use crate::labels::{LabelImage, SegmentationError};
 
@@ -81,4 +81,61 @@ pub trait Segmenter {
     /// [`SegmentationError::Input`] for input the method cannot use (e.g. no cloud for the
     /// geometric method, or a cloud seen by another camera than the image's).
     fn segment(&mut self, input: &SegmentationInput<'_>) -> Result<LabelImage, SegmentationError>;
+}
+
+/// Copies the image of a message (`info` and its `payload`) into `out` as packed RGB, as
+/// [`RgbImage`] wants it: padded rows are packed, mono is expanded.
+///
+/// # Errors
+/// The reason, for a header that does not match the payload or a float image.
+pub fn packed_rgb(info: &ImageInfo, payload: &[u8], out: &mut Vec<u8>) -> Result<(), String> {
+    if !info.is_consistent(payload.len()) {
+        return Err("image layout does not match the payload".into());
+    }
+    let (w, h, row) = (
+        info.width as usize,
+        info.height as usize,
+        (info.row_bytes as usize).max(1),
+    );
+    out.clear();
+    match info.pixel_format() {
+        Some(PixelFormat::Rgb8) => {
+            for r in payload.chunks(row).take(h) {
+                out.extend_from_slice(&r[..3 * w]);
+            }
+        }
+        Some(PixelFormat::Mono8) => {
+            for r in payload.chunks(row).take(h) {
+                out.extend(r[..w].iter().flat_map(|&g| [g, g, g]));
+            }
+        }
+        _ => return Err("images must be rgb or mono".into()),
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn padded_and_mono_rows_are_packed() {
+        let info = ImageInfo {
+            stamp: 0.0,
+            width: 2,
+            height: 2,
+            format: PixelFormat::Mono8 as u32,
+            row_bytes: 4,
+        };
+        let mut out = Vec::new();
+        packed_rgb(&info, &[1, 2, 0, 0, 3, 4, 0, 0], &mut out).unwrap();
+        assert_eq!(out, [1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4]);
+        assert!(packed_rgb(&info, &[1, 2, 3], &mut out).is_err());
+        let float = ImageInfo {
+            format: PixelFormat::Float32 as u32,
+            row_bytes: 8,
+            ..info
+        };
+        assert!(packed_rgb(&float, &[0; 16], &mut out).is_err());
+    }
 }

@@ -38,18 +38,6 @@ const START_TIMEOUT: Duration = Duration::from_secs(20);
 /// How long the stream may be silent once playing before the demo stops waiting.
 const FRAME_TIMEOUT: Duration = Duration::from_secs(3);
 
-/// Outline colours of objects 1, 2, ... (label 0 is the background).
-const PALETTE: [[u8; 3]; 8] = [
-    [255, 60, 60],
-    [60, 220, 60],
-    [70, 120, 255],
-    [255, 210, 0],
-    [240, 70, 240],
-    [0, 230, 230],
-    [255, 140, 0],
-    [255, 255, 255],
-];
-
 /// Runs `iolite demo`.
 pub fn run(domain: Option<&str>, args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let out = match &args.out {
@@ -262,7 +250,7 @@ fn write_left_and_objects(
                 labels.dimensions()
             );
         }
-        draw_outlines(&mut image, &labels);
+        super::picture::draw_outlines(&mut image, &labels);
         image.save(out.join("objects.png"))?;
     }
     Ok(())
@@ -286,55 +274,9 @@ fn write_disparity_png(m: &Received<Image>, path: &Path) -> anyhow::Result<f64> 
     Ok(valid)
 }
 
-/// Paints the pixels of each labelled region that touch another label in its palette colour.
-fn draw_outlines(image: &mut image::RgbImage, labels: &image::GrayImage) {
-    let (w, h) = labels.dimensions();
-    for y in 0..h {
-        for x in 0..w {
-            let l = labels.get_pixel(x, y)[0];
-            if l == 0 {
-                continue;
-            }
-            let differs = |dx: i64, dy: i64| {
-                let (nx, ny) = (i64::from(x) + dx, i64::from(y) + dy);
-                nx < 0
-                    || ny < 0
-                    || nx >= i64::from(w)
-                    || ny >= i64::from(h)
-                    || labels.get_pixel(nx as u32, ny as u32)[0] != l
-            };
-            if differs(1, 0) || differs(-1, 0) || differs(0, 1) || differs(0, -1) {
-                let c = PALETTE[usize::from(l - 1) % PALETTE.len()];
-                image.put_pixel(x, y, image::Rgb(c));
-            }
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn outlines_trace_the_border_of_a_labelled_square() {
-        let mut labels = image::GrayImage::new(8, 8);
-        for y in 2..6 {
-            for x in 2..6 {
-                labels.put_pixel(x, y, image::Luma([1]));
-            }
-        }
-        let mut img = image::RgbImage::new(8, 8);
-        draw_outlines(&mut img, &labels);
-        let painted: Vec<(u32, u32)> = (0..8)
-            .flat_map(|y| (0..8).map(move |x| (x, y)))
-            .filter(|&(x, y)| img.get_pixel(x, y)[0] != 0)
-            .collect();
-        // The 12 border pixels of the 4x4 square, not its 4 inner ones nor the background.
-        assert_eq!(painted.len(), 12);
-        assert!(painted.iter().all(|&(x, y)| {
-            (2..6).contains(&x) && (2..6).contains(&y) && (x == 2 || x == 5 || y == 2 || y == 5)
-        }));
-    }
 
     #[test]
     fn free_folder_names_count_up() {

@@ -3,10 +3,13 @@
 pub mod bench_ik;
 pub mod bench_ports;
 pub mod demo;
+mod eval_seg;
 mod ik;
+mod picture;
 mod port;
 mod process;
 mod reachability;
+mod recorded_stereo;
 mod run_app;
 mod sim;
 mod stereo;
@@ -25,6 +28,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Ik(args) => ik::run(&args),
         Command::Disparity(args) => stereo::disparity(&args),
         Command::EvalStereo(args) => stereo::eval(&args),
+        Command::EvalSeg(args) => eval_seg::run(&args),
         Command::Sim(args) => sim::run(&args),
         Command::Reachability(args) => reachability::run(&args),
         Command::Bench(BenchCommand::Ports(args)) => bench_ports::run(domain, &args),

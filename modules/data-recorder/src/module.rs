@@ -4,8 +4,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use iolite_ports::{
-    Blobs, Bottle, blobs_bottle, BottleText, Context, Flow, Image, Joints, Message, MessageKind, Module,
-    ModuleError, PixelFormat, PortRole, Received, Reply, Subscriber, Value,
+    Blobs, Bottle, BottleText, Context, Flow, Image, Joints, Message, MessageKind, Module,
+    ModuleError, PixelFormat, PortRole, Received, Reply, Subscriber, Value, blobs_bottle,
 };
 use iolite_recording::{Frame, ImageFileFormat, PartKind, PartWriter, RecordingWriter};
 use serde::{Deserialize, Deserializer, Serialize};

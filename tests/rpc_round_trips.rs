@@ -1,8 +1,8 @@
-//! Issue 2: RPC round trips with yarpdataplayer's words, malformed Bottles answered NACK.
+//! RPC round trips with yarpdataplayer's words, malformed Bottles answered NACK.
 
 use std::time::Duration;
 
-use crate::issue_2_recording::write_session;
+use crate::record_and_replay::write_session;
 use crate::util::{Proc, domain, eventually, rpc, wait_for_port};
 
 #[test]

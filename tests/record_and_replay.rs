@@ -1,4 +1,4 @@
-//! Issue 2: record -> play -> record gives back identical payloads; stereo pairing by stamp.
+//! record -> play -> record gives back identical payloads; stereo pairing by stamp.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;

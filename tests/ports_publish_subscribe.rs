@@ -1,4 +1,4 @@
-//! Issue 2: publish/subscribe between two binaries, a killed publisher replaced, bad names.
+//! publish/subscribe between two binaries, a killed publisher replaced, bad names.
 
 use std::time::Duration;
 

@@ -1,4 +1,4 @@
-//! Issue 5: `sfm` on a simulated recording: its disparity and 3D points against the
+//! `sfm` on a simulated recording: its disparity and 3D points against the
 //! renderer's ground truth, its RPC words, and a pair taken too far apart dropped and counted.
 
 use std::path::Path;

@@ -1,4 +1,4 @@
-//! Issue 3: the cartesian-solver module (askForPose in iKin's wire form) and `iolite ik`.
+//! the cartesian-solver module (askForPose in iKin's wire form) and `iolite ik`.
 
 use std::io::Write;
 use std::process::{Command, Stdio};

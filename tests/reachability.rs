@@ -1,4 +1,4 @@
-//! Issue 3: `iolite reachability`, GRASPA's S0 per board region, on GRASPA's own data.
+//! `iolite reachability`, GRASPA's S0 per board region, on GRASPA's own data.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

@@ -1,8 +1,8 @@
-//! Issue 2: `iolite run` starts an application, restarts a module that dies, stops all.
+//! `iolite run` starts an application, restarts a module that dies, stops all.
 
 use std::time::Duration;
 
-use crate::issue_2_recording::write_session;
+use crate::record_and_replay::write_session;
 use crate::util::{Proc, domain, eventually, rpc, wait_for_port};
 
 const WATCHDOG: Duration = Duration::from_secs(20);

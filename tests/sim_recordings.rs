@@ -1,4 +1,4 @@
-//! Issue 4: `iolite sim` writes a recording that data-player replays with its encoders, and
+//! `iolite sim` writes a recording that data-player replays with its encoders, and
 //! ground-truth disparity that agrees with the geometry of the table.
 
 use std::path::Path;

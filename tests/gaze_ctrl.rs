@@ -1,4 +1,4 @@
-//! Issue 3: the gaze-ctrl module answers iKinGazeCtrl's queries from live encoders.
+//! the gaze-ctrl module answers iKinGazeCtrl's queries from live encoders.
 
 use std::time::Duration;
 
