@@ -367,11 +367,17 @@ fn disparity_and_eval_stereo_commands() {
     assert!(good as f64 > 0.75 * known as f64, "{good} of {known}");
     // An existing output is never overwritten.
     assert!(!run(&args).status.success());
-    // eval-stereo prints a row per pair and variant.
+    // eval-stereo prints a row per pair and variant (on the two 2003 pairs, whose file
+    // layout it reads; the other Middlebury years name their files differently).
+    let pairs = tmp.path().join("middlebury-2003");
+    std::fs::create_dir(&pairs).unwrap();
+    for pair in ["teddy", "cones"] {
+        std::os::unix::fs::symlink(data.join(pair), pairs.join(pair)).unwrap();
+    }
     let st = run(&[
         "eval-stereo",
         "--dataset",
-        data.to_str().unwrap(),
+        pairs.to_str().unwrap(),
         "--repeat",
         "1",
     ]);

@@ -265,29 +265,62 @@ pub fn load_settings<T>(
 where
     T: Serialize + DeserializeOwned + Default,
 {
-    let base: T = match file {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-                path: path.to_owned(),
-                source,
-            })?;
-            parse_file::<T>(&text, path)?
+    let Some(path) = file else {
+        if overrides.is_empty() {
+            return Ok(T::default());
         }
-        None => T::default(),
+        return merge_overrides::<T>(Json::Object(Default::default()), overrides);
     };
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let base: T = parse_file(&text, path)?;
     if overrides.is_empty() {
         return Ok(base);
     }
     // Overrides are merged in JSON, which keeps what RON's own value type loses (enum
-    // variants, tuples): the settings are written out, changed, and read back.
+    // variants, tuples). Only the fields the file sets are kept, so that an override may
+    // name a field by an alias (`--port` for `ports`) without a duplicate.
+    let fail = |message: String| ConfigError::Syntax {
+        path: path.to_owned(),
+        line: 1,
+        column: 1,
+        message,
+    };
+    let full = serde_json::to_value(&base).map_err(|e| fail(e.to_string()))?;
+    let written: ron::Value = ron_options()
+        .from_str(&text)
+        .map_err(|e| fail(e.code.to_string()))?;
+    merge_overrides::<T>(only_written(full, &written), overrides)
+}
+
+/// `full` restricted to the struct fields that `written` (the file as RON) names.
+fn only_written(full: Json, written: &ron::Value) -> Json {
+    match (full, written) {
+        (Json::Object(map), ron::Value::Map(fields)) => Json::Object(
+            map.into_iter()
+                .filter_map(|(k, v)| {
+                    let w = fields.get(&ron::Value::String(k.clone()))?;
+                    Some((k, only_written(v, w)))
+                })
+                .collect(),
+        ),
+        (other, _) => other,
+    }
+}
+
+/// Applies `--key value` overrides to `value` and reads the result as `T`.
+fn merge_overrides<T: DeserializeOwned>(
+    mut value: Json,
+    overrides: &[(String, String)],
+) -> Result<T, ConfigError> {
     let fail = |key: &str, raw: &str, message: String| ConfigError::Override {
         key: key.to_owned(),
         value: raw.to_owned(),
         message,
     };
     let (last_key, last_raw) = overrides.last().expect("not empty");
-    let mut value =
-        serde_json::to_value(&base).map_err(|e| fail(last_key, last_raw, e.to_string()))?;
     for (i, (key, raw)) in overrides.iter().enumerate() {
         // A key given several times (`--port /a --port /b`) becomes a list.
         let same: Vec<&String> = overrides

@@ -59,6 +59,10 @@ pub struct GeometricSettings {
     /// Pixels object labels grow into unknown pixels whose colour is more the object's than
     /// the table's.
     pub grow_iterations: u32,
+    /// Clusters whose image regions touch merge when their colour histograms are at least
+    /// this alike (Bhattacharyya coefficient, 0 to 1; above 1: never): the pieces stereo cuts
+    /// a flat or holed object into (scissors' loops) look alike, different objects seldom do.
+    pub merge_similarity: f64,
     /// Seed of the RANSAC sampling (the same cloud gives the same labels).
     pub seed: u64,
     /// Which clusters become blobs.
@@ -83,6 +87,7 @@ impl Default for GeometricSettings {
             max_hole_area: 4000,
             edge_band: 4,
             grow_iterations: 6,
+            merge_similarity: 0.8,
             seed: 1,
             filter: BlobFilter {
                 min_area: 100,
@@ -340,6 +345,14 @@ impl GeometricSegmenter {
             s.edge_band,
             s.grow_iterations,
         );
+        merge_alike_neighbours(
+            &mut self.regions,
+            width as usize,
+            height as usize,
+            rgb,
+            clusters.len(),
+            s.merge_similarity,
+        );
         for r in &mut self.regions {
             if *r == NOT_OBJECT {
                 *r = 0;
@@ -563,6 +576,10 @@ fn fill_holes(regions: &mut [u32], w: usize, h: usize, share: f64, max_area: usi
     }
 }
 
+/// How much more likely (natural log) under an object's colour model than under the
+/// table's a table pixel must be to join the object.
+const TABLE_MARGIN: f32 = 2.0;
+
 /// Colour bins per channel of the colour models (8 x 8 x 8).
 const BINS: usize = 8;
 
@@ -641,16 +658,20 @@ fn snap_to_colour(
     for _ in 0..iterations {
         changes.clear();
         for (i, &r) in regions.iter().enumerate() {
-            if r != UNKNOWN {
-                continue;
-            }
+            // Unmatched pixels join on a colour that is more the object's; table pixels (flat
+            // parts of an object, under `min_height`) only on one much more the object's.
+            let margin = match r {
+                UNKNOWN => 0.0,
+                NOT_OBJECT => TABLE_MARGIN,
+                _ => continue,
+            };
             let b = bin(rgb, i);
             let best = neighbours4(i, w, h)
                 .map(|j| regions[j])
                 .filter(|&l| is_object(l))
                 .max_by(|&a, &c| models[a as usize][b].total_cmp(&models[c as usize][b]));
             if let Some(l) = best
-                && models[l as usize][b] > table[b]
+                && models[l as usize][b] > table[b] + margin
             {
                 changes.push((i, l));
             }
@@ -663,6 +684,84 @@ fn snap_to_colour(
         }
     }
 }
+
+/// Merges object regions that share at least [`MIN_CONTACT`] pixel edges in the image and
+/// whose coarse colour histograms (4 x 4 x 4 bins) have a Bhattacharyya coefficient of at
+/// least `similarity`.
+fn merge_alike_neighbours(
+    regions: &mut [u32],
+    w: usize,
+    h: usize,
+    rgb: &[u8],
+    objects: usize,
+    similarity: f64,
+) {
+    if objects < 2 || similarity > 1.0 {
+        return;
+    }
+    let is_object = |r: u32| r != UNKNOWN && r != NOT_OBJECT && (r as usize) <= objects;
+    let coarse = |i: usize| {
+        let q = |c: u8| usize::from(c) / 64;
+        (q(rgb[3 * i]) * 4 + q(rgb[3 * i + 1])) * 4 + q(rgb[3 * i + 2])
+    };
+    let mut hist = vec![[0f64; 64]; objects + 1];
+    let mut contact: std::collections::HashMap<(u32, u32), usize> = Default::default();
+    for i in 0..regions.len() {
+        let r = regions[i];
+        if !is_object(r) {
+            continue;
+        }
+        hist[r as usize][coarse(i)] += 1.0;
+        let (u, v) = (i % w, i / w);
+        for j in [(u + 1 < w).then(|| i + 1), (v + 1 < h).then(|| i + w)]
+            .into_iter()
+            .flatten()
+        {
+            let q = regions[j];
+            if is_object(q) && q != r {
+                *contact.entry((r.min(q), r.max(q))).or_default() += 1;
+            }
+        }
+    }
+    for hs in &mut hist {
+        let total: f64 = hs.iter().sum();
+        if total > 0.0 {
+            hs.iter_mut().for_each(|x| *x /= total);
+        }
+    }
+    let mut parent: Vec<u32> = (0..=objects as u32).collect();
+    fn root(parent: &mut [u32], mut x: u32) -> u32 {
+        while parent[x as usize] != x {
+            parent[x as usize] = parent[parent[x as usize] as usize];
+            x = parent[x as usize];
+        }
+        x
+    }
+    let mut pairs: Vec<(&(u32, u32), &usize)> = contact.iter().collect();
+    pairs.sort();
+    for (&(a, b), &n) in pairs {
+        if n < MIN_CONTACT {
+            continue;
+        }
+        let bc: f64 = hist[a as usize]
+            .iter()
+            .zip(&hist[b as usize])
+            .map(|(x, y)| (x * y).sqrt())
+            .sum();
+        if bc >= similarity {
+            let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+            parent[ra.max(rb) as usize] = ra.min(rb);
+        }
+    }
+    for r in regions.iter_mut() {
+        if is_object(*r) {
+            *r = root(&mut parent, *r);
+        }
+    }
+}
+
+/// Pixel edges two regions must share to be merged by colour.
+const MIN_CONTACT: usize = 5;
 
 /// The 4-neighbours of pixel `i` of a `w` x `h` image.
 fn neighbours4(i: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
