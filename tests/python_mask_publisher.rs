@@ -3,8 +3,9 @@
 //! layouts, QoS and domain prefix on both sides. Also its toy detector (`--input`), which
 //! answers each rgb8 image of a Rust writer with a label image carrying that image's envelope.
 //!
-//! The interpreter is `$IOLITE_PYTHON`, else `<repo>/.venv/bin/python`, made by
-//! `scripts/python/setup-venv.sh`; without it the tests fail (they do not skip).
+//! The interpreter is `$IOLITE_PYTHON`, else `<repo>/.venv/bin/python`, which the first test
+//! to need it makes with `scripts/python/setup-venv.sh` (python3 and PyPI); if that fails the
+//! tests fail (they do not skip).
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -28,11 +29,33 @@ fn repo() -> PathBuf {
         .to_path_buf()
 }
 
-/// The Python interpreter that has `iceoryx2==0.10.0`: `$IOLITE_PYTHON`, else the repo's venv.
+/// The Python interpreter that has `iceoryx2==0.10.0`: `$IOLITE_PYTHON`, else the repo's venv,
+/// which is made once (by `scripts/python/setup-venv.sh`, from PyPI) when it is missing.
 fn python() -> PathBuf {
+    static SETUP: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     let (path, origin) = match std::env::var_os("IOLITE_PYTHON") {
         Some(p) => (PathBuf::from(p), "$IOLITE_PYTHON"),
-        None => (repo().join(".venv/bin/python"), "the default"),
+        None => {
+            let venv = repo().join(".venv/bin/python");
+            let made = SETUP.get_or_init(|| {
+                if venv.is_file() {
+                    return Ok(());
+                }
+                let out = Command::new("bash")
+                    .arg(repo().join("scripts/python/setup-venv.sh"))
+                    .output()
+                    .map_err(|e| format!("cannot run setup-venv.sh: {e}"))?;
+                if out.status.success() {
+                    Ok(())
+                } else {
+                    Err(String::from_utf8_lossy(&out.stderr).into_owned())
+                }
+            });
+            if let Err(why) = made {
+                panic!("scripts/python/setup-venv.sh failed (it needs python3 and PyPI): {why}");
+            }
+            (venv, "the default")
+        }
     };
     assert!(
         path.is_file(),
