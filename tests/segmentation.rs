@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use iolite_ports::{Blobs, Domain, Image, PixelFormat, PortName, Subscriber, SubscriberBuilder};
 use iolite_segmentation::{LabelImage, score_frame};
 
-use crate::util::{Proc, bin, domain, rpc, wait_for_port};
+use crate::util::{Proc, bin, domain, rpc, simulate_scene, wait_for_port};
 
 const WATCHDOG: Duration = Duration::from_secs(30);
 
@@ -35,29 +35,13 @@ const MASK: Method = Method {
     needs_sfm: true,
 };
 
-/// Renders `frames` frames of `scene` (a shipped name or a RON file) into `out`.
-fn render(scene: &str, out: &Path, frames: u32) {
-    let st = Command::new(bin("iolite"))
-        .args([
-            "sim",
-            "--scene",
-            scene,
-            "--frames",
-            &frames.to_string(),
-            "--out",
-        ])
-        .arg(out)
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "iolite sim: {}",
-        String::from_utf8_lossy(&st.stderr)
-    );
-}
-
-/// The processes of one run: player (paused), sfm if needed, the module.
+/// One run: player (paused), sfm if needed, the module, and readers of the left image and
+/// of the module's two outputs (declared before the node they belong to, so they go first).
 struct Pipeline {
+    left: Subscriber<Image>,
+    blobs: Subscriber<Blobs>,
+    labels: Subscriber<Image>,
+    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
     _procs: Vec<Proc>,
 }
 
@@ -89,7 +73,14 @@ fn start(d: &str, method: &Method, recording: &Path) -> Pipeline {
     wait_for_port(d, "/segt/rpc", WATCHDOG);
     wait_for_port(d, "/segt/blobs:o", WATCHDOG);
     wait_for_port(d, "/segp/rpc:i", WATCHDOG);
-    Pipeline { _procs: procs }
+    let node = Domain::named(d).unwrap().node("segtest").unwrap();
+    Pipeline {
+        left: reader::<Image>(&node, "/icub/camcalib/left/out"),
+        blobs: reader::<Blobs>(&node, "/segt/blobs:o"),
+        labels: reader::<Image>(&node, "/segt/labels:o"),
+        _node: node,
+        _procs: procs,
+    }
 }
 
 fn reader<M: iolite_ports::Message>(
@@ -121,12 +112,8 @@ struct Frame {
     labels: LabelImage,
 }
 
-fn step(
-    d: &str,
-    left: &Subscriber<Image>,
-    blobs: &Subscriber<Blobs>,
-    labels: &Subscriber<Image>,
-) -> Frame {
+fn step(d: &str, p: &Pipeline) -> Frame {
+    let (left, blobs, labels) = (&p.left, &p.blobs, &p.labels);
     assert_eq!(rpc(d, "/segp/rpc:i", &["step"]), "[ok]");
     let image = next(left, "left image");
     let (seq, stamp) = (image.envelope().seq, image.envelope().stamp);
@@ -193,15 +180,10 @@ fn contract_holds(method: &Method, tag: &str) {
     let d = domain(tag);
     let tmp = tempfile::tempdir().unwrap();
     let rec = tmp.path().join("rec");
-    render("isolated", &rec, 2);
-    let _pipeline = start(&d, method, &rec);
-    let domain = Domain::named(&d).unwrap();
-    let node = domain.node("segtest").unwrap();
-    let left = reader::<Image>(&node, "/icub/camcalib/left/out");
-    let blobs = reader::<Blobs>(&node, "/segt/blobs:o");
-    let labels = reader::<Image>(&node, "/segt/labels:o");
+    simulate_scene(&rec, "isolated", 2);
+    let pipeline = start(&d, method, &rec);
     for _ in 0..2 {
-        let f = step(&d, &left, &blobs, &labels);
+        let f = step(&d, &pipeline);
         check_agreement(&f);
         let score = score_frame(&f.labels, &truth(&rec, f.seq), 50).unwrap();
         let miou = score.objects.iter().map(|o| o.iou).sum::<f64>() / score.objects.len() as f64;
@@ -245,7 +227,6 @@ fn contract_holds(method: &Method, tag: &str) {
     assert!(rpc(&d, "/segt/rpc", &["set", "min_area", "-4"]).starts_with("[nack]"));
     assert!(rpc(&d, "/segt/rpc", &["set", "no_such_setting", "1"]).starts_with("[nack]"));
     assert_eq!(rpc(&d, "/segt/rpc", &["reset"]), "[ok]");
-    drop(node);
 }
 
 #[test]
@@ -276,18 +257,12 @@ fn empty_scene_gives_an_empty_list(method: &Method, tag: &str) {
     let d = domain(tag);
     let tmp = tempfile::tempdir().unwrap();
     let rec = tmp.path().join("rec");
-    render(empty_scene(tmp.path()).to_str().unwrap(), &rec, 1);
-    let _pipeline = start(&d, method, &rec);
-    let domain = Domain::named(&d).unwrap();
-    let node = domain.node("segtest").unwrap();
-    let left = reader::<Image>(&node, "/icub/camcalib/left/out");
-    let blobs = reader::<Blobs>(&node, "/segt/blobs:o");
-    let labels = reader::<Image>(&node, "/segt/labels:o");
-    let f = step(&d, &left, &blobs, &labels);
+    simulate_scene(&rec, empty_scene(tmp.path()).to_str().unwrap(), 1);
+    let pipeline = start(&d, method, &rec);
+    let f = step(&d, &pipeline);
     assert!(f.blobs.is_empty(), "{}: {:?}", method.binary, f.blobs);
     assert!(f.labels.data().iter().all(|&l| l == 0));
     assert_eq!(rpc(&d, "/segt/rpc", &["get_blobs"]), "empty");
-    drop(node);
 }
 
 #[test]
@@ -308,7 +283,7 @@ fn the_application_file_swaps_the_segmentation_by_one_line() {
     .unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let rec = tmp.path().join("session");
-    render("clutter", &rec, 2);
+    simulate_scene(&rec, "clutter", 2);
     for binary in ["mask-segmentation", "lbp-extract"] {
         let d = domain(&format!("segapp{}", &binary[..3]));
         let swapped = shipped.replace(
@@ -386,8 +361,8 @@ fn eval_seg_meets_its_targets_on_isolated_and_clutter_scenes() {
     let clutter = tmp.path().join("clutter");
     std::fs::create_dir(&isolated).unwrap();
     std::fs::create_dir(&clutter).unwrap();
-    render("isolated", &isolated.join("isolated"), 4);
-    render("clutter", &clutter.join("clutter"), 4);
+    simulate_scene(&isolated.join("isolated"), "isolated", 4);
+    simulate_scene(&clutter.join("clutter"), "clutter", 4);
     for method in ["lbp", "mask"] {
         let r = eval_seg(&isolated, method);
         assert_eq!(r["frames"], 4, "{r}");

@@ -218,11 +218,17 @@ pub fn eventually(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
 
 /// Renders `frames` frames of the shipped `isolated` scene into the new folder `out`.
 pub fn simulate(out: &Path, frames: u32) {
+    simulate_scene(out, "isolated", frames);
+}
+
+/// Renders `frames` frames of `scene` (a shipped scene's name or a RON file) into the new
+/// folder `out`.
+pub fn simulate_scene(out: &Path, scene: &str, frames: u32) {
     let st = Command::new(bin("iolite"))
         .args([
             "sim",
             "--scene",
-            "isolated",
+            scene,
             "--frames",
             &frames.to_string(),
             "--out",

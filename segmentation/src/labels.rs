@@ -35,6 +35,20 @@ pub enum SegmentationError {
     ModelOutput(String),
 }
 
+/// Checks that `len` elements are `channels` per pixel of a `width` x `height` image.
+pub(crate) fn check_size(
+    width: u32,
+    height: u32,
+    channels: usize,
+    len: usize,
+) -> Result<(), SegmentationError> {
+    if len == channels * width as usize * height as usize {
+        Ok(())
+    } else {
+        Err(SegmentationError::Size { width, height, len })
+    }
+}
+
 /// One blob id a pixel (row-major, 0 = background), the size of the image it labels.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LabelImage {
@@ -58,13 +72,7 @@ impl LabelImage {
     /// # Errors
     /// [`SegmentationError::Size`] if `data` is not `width * height` long.
     pub fn from_raw(width: u32, height: u32, data: Vec<u8>) -> Result<Self, SegmentationError> {
-        if data.len() != width as usize * height as usize {
-            return Err(SegmentationError::Size {
-                width,
-                height,
-                len: data.len(),
-            });
-        }
+        check_size(width, height, 1, data.len())?;
         Ok(Self {
             width,
             height,

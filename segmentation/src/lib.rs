@@ -57,5 +57,7 @@ pub use labels::{BlobFilter, LabelImage, MAX_BLOBS, SegmentationError};
 pub use lbp::{LbpSegmenter, LbpSettings};
 #[cfg(feature = "onnx")]
 pub use onnx::{OnnxDetections, OnnxInstance, OnnxLayout, OnnxOptions, OnnxSegmenter};
-pub use output::{OutputStats, SegmentationOutput, SettingCommand, parse_setting};
+pub use output::{
+    OutputStats, SegmentationModule, SegmentationOutput, SettingCommand, parse_setting,
+};
 pub use segmenter::{CloudInput, RgbImage, SegmentationInput, Segmenter, packed_rgb};

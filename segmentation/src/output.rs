@@ -6,8 +6,11 @@
 
 use iolite_ports::{
     Blob, Blobs, BlobsHeader, Bottle, Context, Envelope, Image, ImageHeader, ImageInfo,
-    PixelFormat, PortError, Publisher, Value, Vocab, blobs_bottle, nack,
+    PixelFormat, PortError, Publisher, Value, Vocab, blobs_bottle, nack, setting_text,
+    with_setting,
 };
+use serde::Serialize;
+use serde::de::DeserializeOwned;
 
 use crate::labels::{BlobFilter, LabelImage};
 
@@ -286,6 +289,73 @@ impl SegmentationOutput {
         ]
         .map(String::from)
         .to_vec()
+    }
+}
+
+/// A module under the segmentation contract: what its RPC needs to answer the contract's
+/// words, the settings words and `reset` alike in every such module
+/// ([`SegmentationModule::respond_segmentation`]).
+pub trait SegmentationModule {
+    /// The module's settings.
+    type Settings: Serialize + DeserializeOwned + Clone;
+
+    /// The contract's ports and last result.
+    fn output(&self) -> &SegmentationOutput;
+
+    /// The settings in use.
+    fn settings(&self) -> &Self::Settings;
+
+    /// The settings the module started with (`reset`).
+    fn initial_settings(&self) -> &Self::Settings;
+
+    /// The full path of a setting the user names (lbp-extract's `min_area` is
+    /// `lbp.min_area`); the key itself when it names one already.
+    fn setting_path(&self, key: &str) -> String;
+
+    /// Whether the setting at `path` is fixed at start (ports, the mask source).
+    fn is_fixed(&self, path: &str) -> bool;
+
+    /// Uses `settings` from the next frame on.
+    ///
+    /// # Errors
+    /// The reason, for settings the module cannot use; the old ones stay.
+    fn apply(&mut self, settings: Self::Settings) -> Result<(), String>;
+
+    /// The reply to the contract's read words, `set`/`get` (both forms), `reset` and
+    /// `resetAllValues`; `None` for other words.
+    fn respond_segmentation(&mut self, command: &Bottle) -> Option<Bottle> {
+        if let Some(reply) = self.output().answer(command) {
+            return Some(reply);
+        }
+        if let Some(parsed) = parse_setting(command) {
+            return Some(match parsed {
+                Err(why) => nack(&why),
+                Ok(SettingCommand::Get { key }) => {
+                    match setting_text(self.settings(), &self.setting_path(&key)) {
+                        Some(text) => Bottle::parse(&text)
+                            .unwrap_or_else(|_| Bottle::new().with(Value::String(text))),
+                        None => nack(&format!("no setting {key}")),
+                    }
+                }
+                Ok(SettingCommand::Set { key, value }) => {
+                    let path = self.setting_path(&key);
+                    if self.is_fixed(&path) {
+                        return Some(nack(&format!("{key} is fixed at start")));
+                    }
+                    match with_setting(self.settings(), &path, &value) {
+                        Ok(s) => self.apply(s).map_or_else(|why| nack(&why), |()| ok()),
+                        Err(e) => nack(&e.to_string()),
+                    }
+                }
+            });
+        }
+        match command.command().as_deref() {
+            Some("reset" | "resetAllValues") => {
+                let initial = self.initial_settings().clone();
+                Some(self.apply(initial).map_or_else(|why| nack(&why), |()| ok()))
+            }
+            _ => None,
+        }
     }
 }
 

@@ -19,13 +19,7 @@ impl<'a> RgbImage<'a> {
     /// # Errors
     /// [`SegmentationError::Size`] unless `data` holds exactly `3 * width * height` bytes.
     pub fn new(width: u32, height: u32, data: &'a [u8]) -> Result<Self, SegmentationError> {
-        if data.len() != 3 * width as usize * height as usize {
-            return Err(SegmentationError::Size {
-                width,
-                height,
-                len: data.len(),
-            });
-        }
+        crate::labels::check_size(width, height, 3, data.len())?;
         Ok(Self {
             width,
             height,

@@ -3,14 +3,11 @@
 use std::time::{Duration, Instant};
 
 use iolite_ports::{
-    Bottle, Context, Flow, Image, Module, ModuleError, PortName, Reply, Subscriber, Value, nack,
-    setting_text, with_setting,
+    Bottle, Context, Flow, Image, Module, ModuleError, PortName, Reply, Subscriber, setting_text,
 };
 use iolite_segmentation::lbp::{LbpSegmenter, LbpSettings};
-use iolite_segmentation::output::ok;
 use iolite_segmentation::{
-    RgbImage, SegmentationInput, SegmentationOutput, Segmenter, SettingCommand, packed_rgb,
-    parse_setting,
+    RgbImage, SegmentationInput, SegmentationModule, SegmentationOutput, Segmenter, packed_rgb,
 };
 use serde::{Deserialize, Serialize};
 
@@ -44,42 +41,38 @@ pub struct LbpExtractModule {
     rgb: Vec<u8>,
 }
 
-impl LbpExtractModule {
+impl SegmentationModule for LbpExtractModule {
+    type Settings = LbpExtractSettings;
+
+    fn output(&self) -> &SegmentationOutput {
+        &self.output
+    }
+
+    fn settings(&self) -> &LbpExtractSettings {
+        &self.settings
+    }
+
+    fn initial_settings(&self) -> &LbpExtractSettings {
+        &self.initial
+    }
+
+    fn setting_path(&self, key: &str) -> String {
+        // lbpExtract's names are the `lbp` group's; `image` is the module's own.
+        if setting_text(&self.settings.lbp, key).is_some() {
+            format!("lbp.{key}")
+        } else {
+            key.to_owned()
+        }
+    }
+
+    fn is_fixed(&self, path: &str) -> bool {
+        path == "image"
+    }
+
     fn apply(&mut self, settings: LbpExtractSettings) -> Result<(), String> {
         self.segmenter = LbpSegmenter::new(settings.lbp).map_err(|e| e.to_string())?;
         self.settings = settings;
         Ok(())
-    }
-
-    fn setting(&mut self, cmd: SettingCommand) -> Bottle {
-        // lbpExtract's names are the `lbp` group's; `image` is the module's own.
-        let full = |key: &str| {
-            if setting_text(&self.settings.lbp, key).is_some() {
-                format!("lbp.{key}")
-            } else {
-                key.to_owned()
-            }
-        };
-        match cmd {
-            SettingCommand::Get { key } => match setting_text(&self.settings, &full(&key)) {
-                Some(text) => {
-                    Bottle::parse(&text).unwrap_or_else(|_| Bottle::new().with(Value::String(text)))
-                }
-                None => nack(&format!("no setting {key}")),
-            },
-            SettingCommand::Set { key, value } => {
-                if key == "image" {
-                    return nack("the image port is fixed at start");
-                }
-                match with_setting(&self.settings, &full(&key), &value) {
-                    Ok(s) => match self.apply(s) {
-                        Ok(()) => ok(),
-                        Err(why) => nack(&why),
-                    },
-                    Err(e) => nack(&e.to_string()),
-                }
-            }
-        }
     }
 }
 
@@ -141,25 +134,8 @@ impl Module for LbpExtractModule {
     }
 
     fn respond(&mut self, _ctx: &Context, command: &Bottle) -> Reply {
-        if let Some(reply) = self.output.answer(command) {
-            return Reply::Send(reply);
-        }
-        if let Some(parsed) = parse_setting(command) {
-            return Reply::Send(match parsed {
-                Ok(cmd) => self.setting(cmd),
-                Err(why) => nack(&why),
-            });
-        }
-        match command.command().as_deref() {
-            Some("reset" | "resetAllValues") => {
-                let initial = self.initial.clone();
-                Reply::Send(match self.apply(initial) {
-                    Ok(()) => ok(),
-                    Err(why) => nack(&why),
-                })
-            }
-            _ => Reply::Unknown,
-        }
+        self.respond_segmentation(command)
+            .map_or(Reply::Unknown, Reply::Send)
     }
 
     fn help(&self) -> Vec<String> {

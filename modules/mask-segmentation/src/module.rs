@@ -6,13 +6,12 @@ use std::time::{Duration, Instant};
 
 use iolite_ports::{
     Bottle, Cloud, Context, Envelope, Flow, Image, Module, ModuleError, PixelFormat, PointXyzRgb,
-    PortName, Reply, Subscriber, Value, nack, setting_text, with_setting,
+    PortName, Reply, Subscriber, setting_text,
 };
-use iolite_segmentation::output::ok;
 use iolite_segmentation::{
     BlobFilter, CloudInput, GeometricSegmenter, GeometricSettings, LabelImage, OnnxOptions,
-    OnnxSegmenter, RgbImage, SegmentationInput, SegmentationOutput, Segmenter, SettingCommand,
-    packed_rgb, parse_setting,
+    OnnxSegmenter, RgbImage, SegmentationInput, SegmentationModule, SegmentationOutput, Segmenter,
+    packed_rgb,
 };
 use serde::{Deserialize, Serialize};
 
@@ -278,6 +277,43 @@ impl MaskSegmentationModule {
         drop(m);
         self.segment_and_publish(envelope, result, start)
     }
+}
+
+impl SegmentationModule for MaskSegmentationModule {
+    type Settings = MaskSettings;
+
+    fn output(&self) -> &SegmentationOutput {
+        &self.output
+    }
+
+    fn settings(&self) -> &MaskSettings {
+        &self.settings
+    }
+
+    fn initial_settings(&self) -> &MaskSettings {
+        &self.initial
+    }
+
+    fn setting_path(&self, key: &str) -> String {
+        // Short names reach the current source's group and filter (`set min_area 200`).
+        let s = &self.settings;
+        if setting_text(s, key).is_some() {
+            return key.to_owned();
+        }
+        let group = match s.source {
+            MaskSource::Geometric => "geometric",
+            MaskSource::Onnx => "onnx",
+            MaskSource::External => "external_filter",
+        };
+        [format!("{group}.filter.{key}"), format!("{group}.{key}")]
+            .into_iter()
+            .find(|k| setting_text(s, k).is_some())
+            .unwrap_or_else(|| key.to_owned())
+    }
+
+    fn is_fixed(&self, path: &str) -> bool {
+        ["source", "image", "cloud", "external_port"].contains(&path)
+    }
 
     fn apply(&mut self, settings: MaskSettings) -> Result<(), String> {
         if settings.source != self.settings.source {
@@ -286,49 +322,6 @@ impl MaskSegmentationModule {
         self.engine = build_engine(&settings).map_err(|e| e.to_string())?;
         self.settings = settings;
         Ok(())
-    }
-
-    fn setting(&mut self, cmd: SettingCommand) -> Bottle {
-        // Short names reach the current source's filter (`set min_area 200`).
-        let full = |s: &MaskSettings, key: &str| -> String {
-            if setting_text(s, key).is_some() {
-                return key.to_owned();
-            }
-            let group = match s.source {
-                MaskSource::Geometric => "geometric",
-                MaskSource::Onnx => "onnx",
-                MaskSource::External => "external_filter",
-            };
-            for prefix in [format!("{group}.filter"), group.to_owned()] {
-                let k = format!("{prefix}.{key}");
-                if setting_text(s, &k).is_some() {
-                    return k;
-                }
-            }
-            key.to_owned()
-        };
-        match cmd {
-            SettingCommand::Get { key } => {
-                match setting_text(&self.settings, &full(&self.settings, &key)) {
-                    Some(text) => Bottle::parse(&text)
-                        .unwrap_or_else(|_| Bottle::new().with(Value::String(text))),
-                    None => nack(&format!("no setting {key}")),
-                }
-            }
-            SettingCommand::Set { key, value } => {
-                let key = full(&self.settings, &key);
-                if ["source", "image", "cloud", "external_port"].contains(&key.as_str()) {
-                    return nack(&format!("{key} is fixed at start"));
-                }
-                match with_setting(&self.settings, &key, &value) {
-                    Ok(s) => match self.apply(s) {
-                        Ok(()) => ok(),
-                        Err(why) => nack(&why),
-                    },
-                    Err(e) => nack(&e.to_string()),
-                }
-            }
-        }
     }
 }
 
@@ -421,25 +414,8 @@ impl Module for MaskSegmentationModule {
     }
 
     fn respond(&mut self, _ctx: &Context, command: &Bottle) -> Reply {
-        if let Some(reply) = self.output.answer(command) {
-            return Reply::Send(reply);
-        }
-        if let Some(parsed) = parse_setting(command) {
-            return Reply::Send(match parsed {
-                Ok(cmd) => self.setting(cmd),
-                Err(why) => nack(&why),
-            });
-        }
-        match command.command().as_deref() {
-            Some("reset" | "resetAllValues") => {
-                let initial = self.initial.clone();
-                Reply::Send(match self.apply(initial) {
-                    Ok(()) => ok(),
-                    Err(why) => nack(&why),
-                })
-            }
-            _ => Reply::Unknown,
-        }
+        self.respond_segmentation(command)
+            .map_or(Reply::Unknown, Reply::Send)
     }
 
     fn help(&self) -> Vec<String> {
