@@ -174,17 +174,19 @@ fn eval_recording(
                 .join(format!("{:05}_labels.png", header.envelope.seq)),
         )?;
         let frame_score = score_frame(&labels, &truth, MIN_OBJECT_AREA)?;
-        log::info!(
-            "{scene} frame {i}: {} blobs, IoU {:?}, missed {}, merged {}",
-            labels.blobs().len(),
-            frame_score
-                .objects
-                .iter()
-                .map(|o| (o.label, (o.iou * 100.0).round() / 100.0))
-                .collect::<Vec<_>>(),
-            frame_score.missed,
-            frame_score.merged
-        );
+        if log::log_enabled!(log::Level::Info) {
+            log::info!(
+                "{scene} frame {i}: {} blobs, IoU {:?}, missed {}, merged {}",
+                labels.blobs().len(),
+                frame_score
+                    .objects
+                    .iter()
+                    .map(|o| (o.label, (o.iou * 100.0).round() / 100.0))
+                    .collect::<Vec<_>>(),
+                frame_score.missed,
+                frame_score.merged
+            );
+        }
         score.add(&frame_score);
         if let Some(save) = &args.save_dir
             && i == 0

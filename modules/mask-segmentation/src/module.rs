@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use iolite_ports::{
-    Bottle, Cloud, Context, Envelope, Flow, Image, Module, ModuleError, PixelFormat, PointXyzRgb,
-    PortName, Reply, Subscriber, setting_text,
+    Bottle, Cloud, Context, Envelope, Flow, Image, Module, ModuleError, PixelFormat, PortName,
+    Reply, Subscriber, setting_text,
 };
 use iolite_segmentation::{
     BlobFilter, CloudInput, GeometricSegmenter, GeometricSettings, LabelImage, OnnxOptions,
@@ -108,7 +108,6 @@ pub struct MaskSegmentationModule {
     external_in: Option<Subscriber<Image>>,
     /// Recent left images (envelope, packed RGB), newest last.
     images: VecDeque<(Envelope, u32, u32, Vec<u8>)>,
-    points: Vec<PointXyzRgb>,
     rgb: Vec<u8>,
     engine: Engine,
     output: SegmentationOutput,
@@ -198,16 +197,15 @@ impl MaskSegmentationModule {
         };
         let envelope = m.envelope();
         let view = m.header().view;
-        self.points.clear();
-        self.points.extend_from_slice(m.payload());
-        drop(m);
         let start = Instant::now();
-        // The left image the cloud was computed from has the cloud's envelope.
-        let Some(image) = self
+        // The left image the cloud was computed from has the cloud's envelope. The cloud is
+        // segmented where it lies, in the sample's shared memory.
+        let Some((_, w, h, rgb)) = self
             .images
             .iter()
             .find(|(e, ..)| e.seq == envelope.seq && e.stamp == envelope.stamp)
         else {
+            drop(m);
             self.output.count_failure();
             log::warn!(
                 "cloud {} has no left image with its envelope (is {} connected?)",
@@ -216,13 +214,12 @@ impl MaskSegmentationModule {
             );
             return Ok(());
         };
-        let (_, w, h, rgb) = image;
         let result = match (&mut self.engine, RgbImage::new(*w, *h, rgb)) {
             (Engine::Geometric(seg), Ok(image)) => seg
                 .segment(&SegmentationInput {
                     image,
                     cloud: Some(CloudInput {
-                        points: &self.points,
+                        points: m.payload(),
                         view,
                     }),
                 })
@@ -230,6 +227,7 @@ impl MaskSegmentationModule {
             (_, Err(e)) => Err(e.to_string()),
             _ => Err("not the geometric source".into()),
         };
+        drop(m);
         self.segment_and_publish(envelope, result, start)
     }
 
@@ -381,7 +379,6 @@ impl Module for MaskSegmentationModule {
             cloud_in,
             external_in,
             images: VecDeque::new(),
-            points: Vec::new(),
             rgb: Vec::new(),
             engine,
             output: SegmentationOutput::create(ctx)?,
