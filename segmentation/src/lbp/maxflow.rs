@@ -329,6 +329,17 @@ impl GridCut {
         Some(found)
     }
 
+    /// The residual capacity of the edge that would make neighbour `q` (in direction `d` of
+    /// `p`) the parent of `p` in tree `tp`: from `q` to `p` in the source tree, from `p` to `q`
+    /// in the sink tree.
+    fn cap_towards(&self, p: usize, q: usize, d: u8, tp: u8) -> i32 {
+        if tp == SOURCE {
+            self.cap[4 * q + (d ^ 1) as usize]
+        } else {
+            self.cap[4 * p + d as usize]
+        }
+    }
+
     /// Finds new parents for the orphans, or frees them.
     fn adopt(&mut self) {
         while let Some(o) = self.orphans.pop_front() {
@@ -340,11 +351,7 @@ impl GridCut {
                 if self.tree[q] != tp {
                     continue;
                 }
-                let c = if tp == SOURCE {
-                    self.cap[4 * q + (d ^ 1) as usize]
-                } else {
-                    self.cap[4 * p + d as usize]
-                };
+                let c = self.cap_towards(p, q, d, tp);
                 if c <= 0 {
                     continue;
                 }
@@ -365,11 +372,7 @@ impl GridCut {
                 if self.tree[q] != tp {
                     continue;
                 }
-                let c = if tp == SOURCE {
-                    self.cap[4 * q + (d ^ 1) as usize]
-                } else {
-                    self.cap[4 * p + d as usize]
-                };
+                let c = self.cap_towards(p, q, d, tp);
                 if c > 0 {
                     self.activate(q);
                 }
