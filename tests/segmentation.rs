@@ -379,3 +379,21 @@ fn eval_seg_meets_its_targets_on_isolated_and_clutter_scenes() {
     assert!(r["miou"].as_f64().unwrap() >= 0.8, "mask on clutter: {r}");
     assert_eq!(r["merged"], 0, "mask on clutter: {r}");
 }
+
+/// The scenes the segmentation was not tuned on: `tools` (a thin flat clamp stereo breaks into
+/// fragments) and `fruit-clutter` (an orange whose fine weave stereo cannot match, beside
+/// touching fruit) need the texture completion of the geometric source.
+#[test]
+fn mask_segmentation_meets_its_targets_on_held_out_scenes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/scenes");
+    for scene in ["tools", "fruit-clutter"] {
+        let dataset = tmp.path().join(scene);
+        std::fs::create_dir(&dataset).unwrap();
+        let file = scenes.join(format!("{scene}.ron"));
+        simulate_scene(&dataset.join(scene), file.to_str().unwrap(), 2);
+        let r = eval_seg(&dataset, "mask");
+        assert!(r["miou"].as_f64().unwrap() >= 0.8, "mask on {scene}: {r}");
+        assert_eq!(r["merged"], 0, "mask on {scene}: {r}");
+    }
+}

@@ -7,6 +7,13 @@
 //! object's interior) and beside objects (occlusions): a hole whose border is almost all one
 //! object is filled with it, and object labels grow a few pixels into the other unknown
 //! pixels whose colour matches the object's.
+//!
+//! Some objects leave stereo almost nothing to match: a repetitive pattern (a knitted or
+//! striped surface), or a thin flat object far from the cameras whose few points fall apart
+//! into fragments. The texture method ([`LbpSegmenter`]) still sees them against the table, so
+//! its blobs that no 3D cluster explains are added as objects of their own
+//! ([`GeometricSettings::texture_completion`]). 3D decides how touching objects are split;
+//! texture only adds what 3D missed.
 
 use std::collections::VecDeque;
 
@@ -17,6 +24,7 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::labels::{BlobFilter, LabelImage, SegmentationError};
+use crate::lbp::{LbpSegmenter, LbpSettings};
 use crate::segmenter::{CloudInput, SegmentationInput, Segmenter};
 
 /// Settings of [`GeometricSegmenter`]; lengths in metres, in the cloud's frame.
@@ -67,6 +75,12 @@ pub struct GeometricSettings {
     pub seed: u64,
     /// Which clusters become blobs.
     pub filter: BlobFilter,
+    /// The texture segmentation whose blobs complete the 3D clusters (objects stereo found
+    /// too few points on); `None` keeps the 3D clusters alone.
+    pub texture_completion: Option<LbpSettings>,
+    /// A texture blob becomes an object of its own when at most this share of its pixels
+    /// already belongs to a 3D cluster's object (0 to 1).
+    pub completion_overlap: f64,
 }
 
 impl Default for GeometricSettings {
@@ -96,6 +110,8 @@ impl Default for GeometricSettings {
                 bb_offset: 0,
                 border: 3,
             },
+            texture_completion: Some(LbpSettings::default()),
+            completion_overlap: 0.3,
         }
     }
 }
@@ -127,10 +143,18 @@ impl GeometricSettings {
                 "max_tilt_deg must be within 0 to 90".into(),
             ));
         }
-        if !(0.0..=1.0).contains(&self.hole_border_share) {
-            return Err(SegmentationError::Setting(
-                "hole_border_share must be within 0 to 1".into(),
-            ));
+        for (name, v) in [
+            ("hole_border_share", self.hole_border_share),
+            ("completion_overlap", self.completion_overlap),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(SegmentationError::Setting(format!(
+                    "{name} must be within 0 to 1, not {v}"
+                )));
+            }
+        }
+        if let Some(texture) = &self.texture_completion {
+            texture.validate()?;
         }
         if self.ransac_iterations == 0 || self.ransac_sample < 3 {
             return Err(SegmentationError::Setting(
@@ -175,6 +199,8 @@ pub struct GeometricReport {
     pub table_points: usize,
     /// Clusters kept (before the blob filter).
     pub clusters: usize,
+    /// Objects added from the texture segmentation (no 3D cluster explained them).
+    pub texture_objects: usize,
 }
 
 /// Pixel states while painting the label image.
@@ -189,6 +215,7 @@ pub struct GeometricSegmenter {
     report: GeometricReport,
     candidates: Vec<[f32; 3]>,
     regions: Vec<u32>,
+    texture: Option<LbpSegmenter>,
 }
 
 impl GeometricSegmenter {
@@ -200,6 +227,10 @@ impl GeometricSegmenter {
         settings.validate()?;
         Ok(Self {
             rng: StdRng::seed_from_u64(settings.seed),
+            texture: settings
+                .texture_completion
+                .map(LbpSegmenter::new)
+                .transpose()?,
             settings,
             report: GeometricReport::default(),
             candidates: Vec::new(),
@@ -277,12 +308,40 @@ impl GeometricSegmenter {
 
     fn segment_cloud(
         &mut self,
+        input: &SegmentationInput<'_>,
         cloud: &CloudInput<'_>,
-        width: u32,
-        height: u32,
-        rgb: &[u8],
     ) -> Result<LabelImage, SegmentationError> {
+        // The texture segmentation needs only the image: it runs beside the 3D clustering.
+        let mut texture = self.texture.take();
+        let (texture_blobs, clusters) = rayon::join(
+            || texture.as_mut().map(|t| t.segment(input)).transpose(),
+            || self.paint_clusters(input, cloud),
+        );
+        self.texture = texture;
+        if let Some(blobs) = texture_blobs? {
+            self.report.texture_objects = add_unexplained(
+                &mut self.regions,
+                &blobs,
+                clusters as u32 + 1,
+                self.settings.completion_overlap,
+            );
+        }
+        for r in &mut self.regions {
+            if *r == NOT_OBJECT {
+                *r = 0;
+            }
+        }
+        self.settings
+            .filter
+            .apply(input.image.width(), input.image.height(), &self.regions)
+    }
+
+    /// Paints `self.regions` with the cloud's clusters (ids from 1), the table's pixels
+    /// `NOT_OBJECT`; returns how many clusters there are.
+    fn paint_clusters(&mut self, input: &SegmentationInput<'_>, cloud: &CloudInput<'_>) -> usize {
         let s = self.settings;
+        let (width, height) = (input.image.width(), input.image.height());
+        let rgb = input.image.data();
         let view = cloud.view;
         let camera = Vector3::from(view.translation);
         let max_range2 = s.max_range * s.max_range;
@@ -353,12 +412,7 @@ impl GeometricSegmenter {
             clusters.len(),
             s.merge_similarity,
         );
-        for r in &mut self.regions {
-            if *r == NOT_OBJECT {
-                *r = 0;
-            }
-        }
-        s.filter.apply(width, height, &self.regions)
+        clusters.len()
     }
 }
 
@@ -381,8 +435,43 @@ impl Segmenter for GeometricSegmenter {
                 cloud.view.width, cloud.view.height
             )));
         }
-        self.segment_cloud(&cloud, w, h, input.image.data())
+        self.segment_cloud(input, &cloud)
     }
+}
+
+/// Adds each blob of `texture` whose pixels are at most `overlap` (a share) objects' already
+/// to `regions` as a new object, numbered from `first_id`, on its pixels that are no
+/// object's yet; returns how many were added.
+fn add_unexplained(
+    regions: &mut [u32],
+    texture: &LabelImage,
+    first_id: u32,
+    overlap: f64,
+) -> usize {
+    let is_object = |r: u32| r != UNKNOWN && r != NOT_OBJECT;
+    // Per texture id: its pixels, and those of them already an object's.
+    let mut counts = [[0usize; 2]; 256];
+    for (&t, &r) in texture.data().iter().zip(regions.iter()) {
+        if t != 0 {
+            counts[usize::from(t)][0] += 1;
+            counts[usize::from(t)][1] += usize::from(is_object(r));
+        }
+    }
+    let mut new_id = [0u32; 256];
+    let mut next = first_id;
+    for (id, [total, explained]) in counts.iter().enumerate() {
+        if *total > 0 && (*explained as f64) <= overlap * *total as f64 {
+            new_id[id] = next;
+            next += 1;
+        }
+    }
+    for (&t, r) in texture.data().iter().zip(regions.iter_mut()) {
+        let id = new_id[usize::from(t)];
+        if id != 0 && !is_object(*r) {
+            *r = id;
+        }
+    }
+    (next - first_id) as usize
 }
 
 fn to_vector(p: &[f32; 3]) -> Vector3<f64> {
@@ -870,6 +959,51 @@ mod tests {
         let score = crate::score_frame(&labels, &truth, 1).unwrap();
         assert_eq!((score.missed, score.merged), (0, 0));
         assert!(score.objects.iter().all(|o| o.iou > 0.97), "{score:?}");
+    }
+
+    #[test]
+    fn texture_blobs_no_cluster_explains_become_objects() {
+        // A 6x4 image: cluster 1 on the left columns, table on the right; texture blob 1 lies
+        // on the cluster (explained), texture blob 2 on the table and unknown pixels.
+        let (w, h) = (6usize, 4usize);
+        let mut regions = vec![NOT_OBJECT; w * h];
+        let mut texture = LabelImage::new(w as u32, h as u32);
+        for v in 0..h {
+            for u in 0..w {
+                let i = v * w + u;
+                if u < 2 {
+                    regions[i] = 1;
+                    texture.data_mut()[i] = 1;
+                } else if u >= 4 {
+                    texture.data_mut()[i] = 2;
+                    if v < 2 {
+                        regions[i] = UNKNOWN;
+                    }
+                }
+            }
+        }
+        // Blob 2 overlaps the cluster on one pixel of its 9: within the allowed share.
+        texture.data_mut()[1] = 2;
+        let added = add_unexplained(&mut regions, &texture, 2, 0.3);
+        assert_eq!(added, 1);
+        for v in 0..h {
+            for u in 0..w {
+                let expected = match u {
+                    0 | 1 => 1,
+                    4 | 5 => 2,
+                    _ => NOT_OBJECT,
+                };
+                assert_eq!(regions[v * w + u], expected, "pixel ({u}, {v})");
+            }
+        }
+        // With no overlap allowed, blob 2 is explained enough to be left out.
+        let mut regions2 = regions.clone();
+        for r in &mut regions2 {
+            if *r == 2 {
+                *r = NOT_OBJECT;
+            }
+        }
+        assert_eq!(add_unexplained(&mut regions2, &texture, 2, 0.0), 0);
     }
 
     #[test]
