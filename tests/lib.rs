@@ -18,3 +18,4 @@ mod run_application;
 mod segmentation;
 mod sfm;
 mod sim_recordings;
+mod superquadric_grasp;

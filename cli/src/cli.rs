@@ -38,6 +38,11 @@ pub enum Command {
     EvalSeg(EvalSegArgs),
     /// Render a synthetic iCub recording (yarpdataplayer folder) with ground truth.
     Sim(SimArgs),
+    /// Fit find-superquadric's table-constrained superquadric to a cloud file.
+    FitSuperquadric(FitSuperquadricArgs),
+    /// One stereo frame of a recording through sfm, segmentation, find-superquadric and
+    /// cardinal-points-grasp in this process: the ranked grasp of every object, with a picture.
+    PlanGrasp(PlanGraspArgs),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -336,6 +341,83 @@ pub enum BenchCommand {
     Ports(BenchPortsArgs),
     /// IK solve rate and time on random reachable targets, iolite vs the k crate.
     Ik(BenchIkArgs),
+    /// Superquadric fit time and residual on partial clouds (iolite's cost and the thesis'),
+    /// and grasp planning time for both arms (parallel and one-by-one IK).
+    Superquadric(BenchSuperquadricArgs),
+}
+
+/// `iolite bench superquadric`
+#[derive(Debug, Args)]
+pub struct BenchSuperquadricArgs {
+    /// Random partial clouds per size (300 and 1000 points).
+    #[arg(long, default_value_t = 200)]
+    pub clouds: usize,
+    /// Random objects whose grasps are planned.
+    #[arg(long, default_value_t = 50)]
+    pub objects: usize,
+    /// Seed of the shapes, poses and noise.
+    #[arg(long, default_value_t = 11)]
+    pub seed: u64,
+}
+
+/// `iolite fit-superquadric`
+#[derive(Debug, Args)]
+pub struct FitSuperquadricArgs {
+    /// The cloud: `x y z`, `x y z r g b` or `x y z r g b a` lines (root frame, metres), or a
+    /// PLY file (as `iolite plan-grasp` writes).
+    #[arg(long)]
+    pub cloud: PathBuf,
+    /// The table height (root z, metres): points at or below it are dropped and the
+    /// superquadric's bottom kept above it; estimated from the cloud when absent.
+    #[arg(long, allow_hyphen_values = true)]
+    pub table: Option<f64>,
+    /// Pre-processing and fit settings (RON, `iolite_find_superquadric::FindSettings`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Print one JSON object (`center`, `yaw_deg`, `size`, `eps`, `residual`,
+    /// `points_used`, `time_ms`, ...).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Where `iolite plan-grasp` takes the objects' blobs from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlanGraspLabels {
+    /// The recording's ground-truth labels (`iolite sim` recordings).
+    Truth,
+    /// `mask-segmentation`'s geometric source.
+    Mask,
+    /// `lbp-extract`.
+    Lbp,
+}
+
+/// `iolite plan-grasp`
+#[derive(Debug, Args)]
+pub struct PlanGraspArgs {
+    /// A yarpdataplayer recording with left and right images and head and torso encoders.
+    #[arg(long)]
+    pub recording: PathBuf,
+    /// The stereo frame (0 = first).
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
+    /// Where the blobs come from.
+    #[arg(long, value_enum, default_value = "mask")]
+    pub labels: PlanGraspLabels,
+    /// The arms' kinematics version.
+    #[arg(long, default_value = "v2")]
+    pub robot_version: String,
+    /// find-superquadric's settings (RON, `iolite_find_superquadric::FindSettings`).
+    #[arg(long)]
+    pub find_config: Option<PathBuf>,
+    /// cardinal-points-grasp's settings (RON, `iolite_grasp::GraspSettings`).
+    #[arg(long)]
+    pub grasp_config: Option<PathBuf>,
+    /// A new (or empty) folder for `grasps.png`, `cloud.ply` and `object-<id>.ply`.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print only the JSON line (its `objects` list).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `iolite bench ports`

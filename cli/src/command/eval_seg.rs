@@ -28,6 +28,7 @@ use serde::Serialize;
 
 use super::picture::tinted_labels;
 use super::recorded_stereo::RecordedStereo;
+use super::ron_file::read_ron;
 use crate::cli::{EvalSegArgs, SegmentationMethod};
 
 /// Ground-truth objects with fewer visible pixels are not scored (slivers behind others).
@@ -48,33 +49,17 @@ struct SceneResult {
 
 /// The segmenter `iolite eval-seg` runs, with its settings.
 fn segmenter(args: &EvalSegArgs) -> anyhow::Result<Box<dyn Segmenter>> {
-    let text = match &args.config {
-        Some(path) => Some(
-            std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read {}", path.display()))?,
-        ),
-        None => None,
-    };
-    let parse_err = |e: ron::error::SpannedError| {
-        anyhow::anyhow!(
-            "{}:{}:{}: {}",
-            args.config.as_deref().unwrap_or(Path::new("")).display(),
-            e.span.start.line,
-            e.span.start.col,
-            e.code
-        )
-    };
     Ok(match args.segmentation {
         SegmentationMethod::Lbp => {
-            let settings: LbpSettings = match &text {
-                Some(t) => ron::from_str(t).map_err(parse_err)?,
+            let settings: LbpSettings = match &args.config {
+                Some(path) => read_ron(path)?,
                 None => LbpSettings::default(),
             };
             Box::new(LbpSegmenter::new(settings)?)
         }
         SegmentationMethod::Mask => {
-            let settings: GeometricSettings = match &text {
-                Some(t) => ron::from_str(t).map_err(parse_err)?,
+            let settings: GeometricSettings = match &args.config {
+                Some(path) => read_ron(path)?,
                 None => GeometricSettings::default(),
             };
             Box::new(GeometricSegmenter::new(settings)?)
@@ -105,7 +90,7 @@ fn recordings(dataset: &Path) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 /// Reads a ground-truth label image.
-fn read_truth(path: &Path) -> anyhow::Result<LabelImage> {
+pub(super) fn read_truth(path: &Path) -> anyhow::Result<LabelImage> {
     let img = image::open(path)
         .with_context(|| format!("cannot read the ground truth {}", path.display()))?
         .into_luma8();

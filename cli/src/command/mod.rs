@@ -2,14 +2,18 @@
 
 pub mod bench_ik;
 pub mod bench_ports;
+pub mod bench_superquadric;
 pub mod demo;
 mod eval_seg;
+mod fit_superquadric;
 mod ik;
 mod picture;
+mod plan_grasp;
 mod port;
 mod process;
 mod reachability;
 mod recorded_stereo;
+mod ron_file;
 mod run_app;
 mod sim;
 mod stereo;
@@ -30,8 +34,11 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::EvalStereo(args) => stereo::eval(&args),
         Command::EvalSeg(args) => eval_seg::run(&args),
         Command::Sim(args) => sim::run(&args),
+        Command::FitSuperquadric(args) => fit_superquadric::run(&args),
+        Command::PlanGrasp(args) => plan_grasp::run(&args),
         Command::Reachability(args) => reachability::run(&args),
         Command::Bench(BenchCommand::Ports(args)) => bench_ports::run(domain, &args),
         Command::Bench(BenchCommand::Ik(args)) => bench_ik::run(&args),
+        Command::Bench(BenchCommand::Superquadric(args)) => bench_superquadric::run(&args),
     }
 }

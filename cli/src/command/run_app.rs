@@ -16,12 +16,12 @@
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use anyhow::Context as _;
 use iolite_ports::{Context, Domain, ModuleName};
 use serde::Deserialize;
 
 use crate::cli::RunArgs;
 use crate::command::process::ModuleProcess;
+use crate::command::ron_file::read_ron;
 
 /// An application file.
 #[derive(Debug, Deserialize)]
@@ -140,17 +140,7 @@ pub fn run(domain: Option<&str>, args: &RunArgs) -> anyhow::Result<ExitCode> {
 
 /// Reads an application file; errors name the file, line and column.
 fn read_app(path: &std::path::Path) -> anyhow::Result<App> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    ron::from_str(&text).map_err(|e| {
-        anyhow::anyhow!(
-            "{}:{}:{}: {}",
-            path.display(),
-            e.span.start.line,
-            e.span.start.col,
-            e.code
-        )
-    })
+    read_ron(path)
 }
 
 fn show(app: &str, modules: &[Running]) {

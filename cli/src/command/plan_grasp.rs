@@ -1,0 +1,529 @@
+//! `iolite plan-grasp`: one stereo frame of a recording through sfm, segmentation,
+//! find-superquadric and cardinal-points-grasp, in this process, with a picture.
+//!
+//! 1. The frame is matched by sfm's pipeline: the root-frame cloud and the left camera.
+//! 2. It is segmented (the recording's ground-truth labels, `mask-segmentation`'s geometric
+//!    source or `lbp-extract`); each blob's points are the cloud points that project into it.
+//! 3. The table plane is fitted to the whole cloud (RANSAC, as the geometric source does).
+//! 4. Each object's cloud is fitted ([`iolite_find_superquadric::find`], the table height
+//!    under the object given), then its grasp planned for both arms
+//!    ([`iolite_grasp::plan`]), the other objects' superquadrics as obstacles.
+//!
+//! With `--out`, `grasps.png` shows the labels, each superquadric (yellow wireframe), the
+//! reachable candidates (green), the rejected ones (red) and the chosen hand frame (x red,
+//! y green, z blue), over the left image; `cloud.ply` is the frame's cloud and
+//! `object-<id>.ply` each object's.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context as _, bail};
+use iolite_find_superquadric::{FindSettings, find};
+use iolite_grasp::{Arm, GraspPlan, GraspSettings, Hand, plan};
+use iolite_ports::{CameraView, PixelFormat, PointXyzRgb};
+use iolite_recording::{Recording, write_ply};
+use iolite_segmentation::lbp::{LbpSegmenter, LbpSettings};
+use iolite_segmentation::{
+    CloudInput, GeometricSegmenter, GeometricSettings, LabelImage, RgbImage, SegmentationInput,
+    Segmenter,
+};
+use iolite_sfm::{Outcome, SfmSettings, StereoPipeline};
+use iolite_superquadric::Superquadric;
+use nalgebra::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::eval_seg::read_truth;
+use super::picture::tinted_labels;
+use super::recorded_stereo::RecordedStereo;
+use super::ron_file::read_ron;
+use crate::cli::{PlanGraspArgs, PlanGraspLabels};
+
+/// An object of an `iolite sim` recording's `ground_truth/objects.ron`.
+#[derive(Debug, Deserialize)]
+struct TruthObject {
+    name: String,
+    label: u8,
+}
+
+/// One object's result, as printed and in the JSON.
+#[derive(Debug, Serialize)]
+struct ObjectResult {
+    id: u8,
+    name: String,
+    points: usize,
+    superquadric: Option<SuperquadricJson>,
+    grasp: Option<GraspJson>,
+    /// Why there is no superquadric or no grasp.
+    reason: Option<String>,
+}
+
+#[derive(Debug, Serialize)]
+struct SuperquadricJson {
+    center: [f64; 3],
+    yaw_deg: f64,
+    size: [f64; 3],
+    eps: [f64; 2],
+    residual: f64,
+    time_ms: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct GraspJson {
+    hand: Hand,
+    approach: String,
+    pose: [f64; 7],
+    cost: f64,
+    pos_err: f64,
+    ori_err: f64,
+    ranked: usize,
+    rejected: usize,
+    plan_ms: f64,
+}
+
+/// The names of the labels of a sim recording's ground truth, if it has them.
+fn truth_names(dir: &Path) -> anyhow::Result<Vec<TruthObject>> {
+    let path = dir.join("ground_truth").join("objects.ron");
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    read_ron(&path)
+}
+
+/// The name of blob `id` of `labels`: the ground-truth object it covers most, if known.
+fn blob_name(
+    id: u8,
+    labels: &LabelImage,
+    truth: Option<&LabelImage>,
+    names: &[TruthObject],
+) -> String {
+    let fallback = format!("blob{id}");
+    let Some(truth) = truth else {
+        return fallback;
+    };
+    let mut counts = [0usize; 256];
+    for (&l, &t) in labels.data().iter().zip(truth.data()) {
+        if l == id && t != 0 {
+            counts[usize::from(t)] += 1;
+        }
+    }
+    let best = (1..256).max_by_key(|&t| counts[t]).unwrap_or(0);
+    if counts[best] == 0 {
+        return fallback;
+    }
+    names
+        .iter()
+        .find(|o| usize::from(o.label) == best)
+        .map_or(fallback, |o| o.name.clone())
+}
+
+/// Runs the command.
+pub fn run(args: &PlanGraspArgs) -> anyhow::Result<ExitCode> {
+    if let Some(out) = &args.out
+        && out.exists()
+        && std::fs::read_dir(out)?.next().is_some()
+    {
+        bail!("{} is not empty: choose a new folder", out.display());
+    }
+    let find_settings: FindSettings = match &args.find_config {
+        Some(p) => read_ron(p)?,
+        None => FindSettings::default(),
+    };
+    let grasp_settings: GraspSettings = match &args.grasp_config {
+        Some(p) => read_ron(p)?,
+        None => GraspSettings::default(),
+    };
+    let rec = Recording::open(&args.recording)?;
+    let stereo = RecordedStereo::new(&rec)?;
+    let (header, payload) = stereo
+        .frame(args.frame)?
+        .with_context(|| format!("frame {}: no stereo pair", args.frame))?;
+    let left = header.left;
+    if left.pixel_format() != Some(PixelFormat::Rgb8) {
+        bail!("plan-grasp needs rgb images");
+    }
+    let start = Instant::now();
+    let mut sfm = StereoPipeline::new(SfmSettings::default()).map_err(|e| anyhow::anyhow!(e))?;
+    match sfm
+        .process(&header, &payload)
+        .map_err(|e| anyhow::anyhow!(e))?
+    {
+        Outcome::Matched => {}
+        other => bail!("frame {} was not matched by sfm: {other:?}", args.frame),
+    }
+    let mut cloud: Vec<PointXyzRgb> = Vec::new();
+    sfm.fill_cloud(&header, &payload, &mut cloud);
+    let view = sfm.left_view();
+    let sfm_ms = start.elapsed().as_secs_f64() * 1e3;
+    let image = RgbImage::new(left.width, left.height, &payload[..left.byte_len()])?;
+    let truth_path = args
+        .recording
+        .join("ground_truth")
+        .join(format!("{:05}_labels.png", header.envelope.seq));
+    let truth = truth_path
+        .exists()
+        .then(|| read_truth(&truth_path))
+        .transpose()?;
+    let names = truth_names(&args.recording)?;
+    let input = SegmentationInput {
+        image,
+        cloud: Some(CloudInput {
+            points: &cloud,
+            view,
+        }),
+    };
+    let labels = match args.labels {
+        PlanGraspLabels::Truth => truth
+            .clone()
+            .context("--labels truth needs an iolite sim recording (ground_truth/)")?,
+        PlanGraspLabels::Mask => {
+            GeometricSegmenter::new(GeometricSettings::default())?.segment(&input)?
+        }
+        PlanGraspLabels::Lbp => LbpSegmenter::new(LbpSettings::default())?.segment(&input)?,
+    };
+    let xyz: Vec<[f32; 3]> = cloud.iter().map(|p| [p.x, p.y, p.z]).collect();
+    let camera = Vector3::from(view.translation);
+    let table = GeometricSegmenter::new(GeometricSettings::default())?
+        .fit_table(&xyz, camera)
+        .context("no table plane in the cloud")?;
+    let table_z_at = |x: f64, y: f64| {
+        let n = table.normal;
+        (table.offset - n.x * x - n.y * y) / n.z
+    };
+
+    // Each blob's points, then its superquadric.
+    let blobs = labels.blobs();
+    let mut object_points: Vec<Vec<usize>> = vec![Vec::new(); blobs.len()];
+    for (i, p) in cloud.iter().enumerate() {
+        if let Some((u, v)) = view.pixel([p.x, p.y, p.z])
+            && let Some(l) = labels.get(u, v)
+            && let Some(k) = blobs.iter().position(|b| b.id == u32::from(l))
+        {
+            object_points[k].push(i);
+        }
+    }
+    let mut results = Vec::new();
+    let mut fitted: Vec<Option<Superquadric>> = Vec::new();
+    for (blob, idx) in blobs.iter().zip(&object_points) {
+        let id = blob.id as u8;
+        let pts: Vec<Point3<f64>> = idx
+            .iter()
+            .map(|&i| {
+                let p = cloud[i];
+                Point3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z))
+            })
+            .collect();
+        let centroid =
+            pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len().max(1) as f64;
+        let mut result = ObjectResult {
+            id,
+            name: blob_name(id, &labels, truth.as_ref(), &names),
+            points: pts.len(),
+            superquadric: None,
+            grasp: None,
+            reason: None,
+        };
+        match find(
+            &pts,
+            Some(table_z_at(centroid.x, centroid.y)),
+            &find_settings,
+        ) {
+            Ok(found) => {
+                let sq = found.fit.superquadric;
+                result.superquadric = Some(SuperquadricJson {
+                    center: sq.centre.into(),
+                    yaw_deg: sq.yaw.to_degrees().rem_euclid(360.0),
+                    size: sq.axes,
+                    eps: [sq.e1, sq.e2],
+                    residual: found.fit.rms_radial_distance,
+                    time_ms: found.fit.elapsed.as_secs_f64() * 1e3,
+                });
+                fitted.push(Some(sq));
+            }
+            Err(e) => {
+                result.reason = Some(format!("no superquadric: {e}"));
+                fitted.push(None);
+            }
+        }
+        results.push(result);
+    }
+
+    // Grasps, the other objects as obstacles.
+    let version = args.robot_version.parse()?;
+    let arms = [
+        Arm::icub(Hand::Right, version, grasp_settings.torso_roll)?,
+        Arm::icub(Hand::Left, version, grasp_settings.torso_roll)?,
+    ];
+    let mut plans: Vec<Option<GraspPlan>> = Vec::new();
+    for (k, sq) in fitted.iter().enumerate() {
+        let Some(sq) = sq else {
+            plans.push(None);
+            continue;
+        };
+        let others: Vec<Superquadric> = fitted
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != k)
+            .filter_map(|(_, s)| *s)
+            .collect();
+        let p = plan(
+            sq,
+            table_z_at(sq.centre.x, sq.centre.y),
+            &others,
+            &arms,
+            &grasp_settings,
+        )?;
+        let r = &mut results[k];
+        match p.best() {
+            Some(best) => {
+                r.grasp = Some(GraspJson {
+                    hand: best.hand,
+                    approach: best.approach.to_string(),
+                    pose: best.wire_pose(),
+                    cost: best.cost,
+                    pos_err: best.pos_err,
+                    ori_err: best.ori_err,
+                    ranked: p.ranked.len(),
+                    rejected: p.rejected.len(),
+                    plan_ms: p.time_ms,
+                });
+            }
+            None => r.reason = Some(format!("no feasible grasp: {}", p.why_none())),
+        }
+        plans.push(Some(p));
+    }
+
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out)?;
+        write_picture(
+            &out.join("grasps.png"),
+            image,
+            &labels,
+            &view,
+            &fitted,
+            &plans,
+        )?;
+        let ply = |path: &Path, idx: &mut dyn ExactSizeIterator<Item = &PointXyzRgb>| {
+            let file =
+                File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+            write_ply(
+                BufWriter::new(file),
+                idx.map(|p| ([p.x, p.y, p.z], [p.r, p.g, p.b])),
+            )
+            .with_context(|| format!("cannot write {}", path.display()))
+        };
+        ply(&out.join("cloud.ply"), &mut cloud.iter())?;
+        for (r, idx) in results.iter().zip(&object_points) {
+            let pts: Vec<&PointXyzRgb> = idx.iter().map(|&i| &cloud[i]).collect();
+            ply(
+                &out.join(format!("object-{}.ply", r.id)),
+                &mut pts.into_iter(),
+            )?;
+        }
+    }
+
+    if !args.json {
+        println!(
+            "frame {} (seq {}): {} points, sfm {sfm_ms:.1} ms; table z {:.3} m under the image centre",
+            args.frame,
+            header.envelope.seq,
+            cloud.len(),
+            table_z_at(-0.4, 0.0)
+        );
+        println!(
+            "| id | object | points | centre (m) | semi-axes (m) | e1 e2 | fit ms | hand | approach | pose (x y z ax ay az theta) | cost | IK err mm | plan ms |"
+        );
+        println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+        for r in &results {
+            let sq = r.superquadric.as_ref().map_or("-|-|-|-".to_owned(), |s| {
+                format!(
+                    "{:.3} {:.3} {:.3}|{:.3} {:.3} {:.3}|{:.2} {:.2}|{:.2}",
+                    s.center[0],
+                    s.center[1],
+                    s.center[2],
+                    s.size[0],
+                    s.size[1],
+                    s.size[2],
+                    s.eps[0],
+                    s.eps[1],
+                    s.time_ms
+                )
+            });
+            let g = r.grasp.as_ref().map_or_else(
+                || format!("-|-|{}|-|-|-", r.reason.as_deref().unwrap_or("-")),
+                |g| {
+                    let p = g.pose.map(|v| format!("{v:.3}")).join(" ");
+                    format!(
+                        "{}|{}|{p}|{:.3}|{:.1}|{:.2}",
+                        g.hand,
+                        g.approach,
+                        g.cost,
+                        g.pos_err * 1e3,
+                        g.plan_ms
+                    )
+                },
+            );
+            println!("| {} | {} | {} | {sq} | {g} |", r.id, r.name, r.points);
+        }
+    }
+    println!(
+        "{}",
+        serde_json::json!({
+            "frame": args.frame,
+            "points": cloud.len(),
+            "sfm_ms": sfm_ms,
+            "objects": results,
+        })
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The picture scale: lines and marks read better on an image twice the camera's size.
+const SCALE: u32 = 2;
+
+fn put(img: &mut image::RgbImage, x: i64, y: i64, c: [u8; 3]) {
+    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+        img.put_pixel(x as u32, y as u32, image::Rgb(c));
+    }
+}
+
+/// A line `width` pixels wide between two picture points.
+fn line(img: &mut image::RgbImage, a: (f64, f64), b: (f64, f64), c: [u8; 3], width: i64) {
+    let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).clamp(1, 4000);
+    for s in 0..=steps {
+        let t = s as f64 / steps as f64;
+        let (x, y) = (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t);
+        for dx in 0..width {
+            for dy in 0..width {
+                put(img, x as i64 + dx, y as i64 + dy, c);
+            }
+        }
+    }
+}
+
+/// A filled square mark of side `2 r + 1` with a black rim, centred on `(x, y)`.
+fn mark(img: &mut image::RgbImage, (x, y): (f64, f64), r: i64, c: [u8; 3]) {
+    for dx in -r - 1..=r + 1 {
+        for dy in -r - 1..=r + 1 {
+            let rim = dx.abs() > r || dy.abs() > r;
+            put(
+                img,
+                x as i64 + dx,
+                y as i64 + dy,
+                if rim { [0, 0, 0] } else { c },
+            );
+        }
+    }
+}
+
+/// A point of the root frame in picture coordinates.
+fn to_picture(view: &CameraView, p: &Vector3<f64>) -> Option<(f64, f64)> {
+    let (u, v) = view.project([p.x as f32, p.y as f32, p.z as f32])?;
+    Some((u * f64::from(SCALE), v * f64::from(SCALE)))
+}
+
+/// A polyline through root-frame points.
+fn polyline(
+    img: &mut image::RgbImage,
+    view: &CameraView,
+    pts: &[Vector3<f64>],
+    c: [u8; 3],
+    width: i64,
+) {
+    for w in pts.windows(2) {
+        if let (Some(a), Some(b)) = (to_picture(view, &w[0]), to_picture(view, &w[1])) {
+            line(img, a, b, c, width);
+        }
+    }
+}
+
+/// `sign(v) |v|^e`.
+fn signed_pow(v: f64, e: f64) -> f64 {
+    v.signum() * v.abs().powf(e)
+}
+
+/// The superquadric's wireframe: 5 parallels and 8 meridians.
+fn wireframe(sq: &Superquadric) -> Vec<Vec<Vector3<f64>>> {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let r = sq.rotation();
+    let [a1, a2, a3] = sq.axes;
+    let at = |eta: f64, omega: f64| {
+        let ce = signed_pow(eta.cos(), sq.e1);
+        let local = Vector3::new(
+            a1 * ce * signed_pow(omega.cos(), sq.e2),
+            a2 * ce * signed_pow(omega.sin(), sq.e2),
+            a3 * signed_pow(eta.sin(), sq.e1),
+        );
+        sq.centre + r * local
+    };
+    let mut curves = Vec::new();
+    for k in 1..6 {
+        let eta = -FRAC_PI_2 + PI * f64::from(k) / 6.0;
+        curves.push(
+            (0..=48)
+                .map(|i| at(eta, 2.0 * PI * f64::from(i) / 48.0))
+                .collect(),
+        );
+    }
+    for k in 0..8 {
+        let omega = 2.0 * PI * f64::from(k) / 8.0;
+        curves.push(
+            (0..=24)
+                .map(|i| at(-FRAC_PI_2 + PI * f64::from(i) / 24.0, omega))
+                .collect(),
+        );
+    }
+    curves
+}
+
+fn write_picture(
+    path: &Path,
+    image: RgbImage<'_>,
+    labels: &LabelImage,
+    view: &CameraView,
+    fitted: &[Option<Superquadric>],
+    plans: &[Option<GraspPlan>],
+) -> anyhow::Result<()> {
+    let (w, h) = (image.width(), image.height());
+    let base = image::RgbImage::from_raw(w, h, image.data().to_vec()).context("image size")?;
+    let gray = image::GrayImage::from_raw(w, h, labels.data().to_vec()).context("label size")?;
+    let tinted = tinted_labels(&base, &gray);
+    let mut img = image::imageops::resize(
+        &tinted,
+        w * SCALE,
+        h * SCALE,
+        image::imageops::FilterType::Nearest,
+    );
+    for sq in fitted.iter().flatten() {
+        for curve in wireframe(sq) {
+            polyline(&mut img, view, &curve, [255, 230, 0], 1);
+        }
+    }
+    for p in plans.iter().flatten() {
+        for r in &p.rejected {
+            if let Some(at) = to_picture(view, &r.pose.translation.vector) {
+                mark(&mut img, at, 1, [230, 30, 30]);
+            }
+        }
+        for g in &p.ranked {
+            if let Some(at) = to_picture(view, &g.pose.translation.vector) {
+                mark(&mut img, at, 2, [40, 230, 40]);
+            }
+        }
+        if let Some(best) = p.best() {
+            let o = best.pose.translation.vector;
+            for (axis, c) in [
+                (Vector3::x(), [255, 40, 40]),
+                (Vector3::y(), [40, 255, 40]),
+                (Vector3::z(), [60, 110, 255]),
+            ] {
+                let tip = o + best.pose.rotation * axis * 0.05;
+                polyline(&mut img, view, &[o, tip], c, 3);
+            }
+        }
+    }
+    img.save(path)
+        .with_context(|| format!("cannot write {}", path.display()))
+}
