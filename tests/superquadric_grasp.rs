@@ -356,6 +356,30 @@ fn plan_grasp_recovers_the_simulated_objects_and_grasps_them() {
     ] {
         assert!(!j[key].is_null(), "{key} missing: {j}");
     }
+    // The 6D-pose fit of the same cloud answers its orientation and the 12-number reply.
+    let posed = iolite(
+        &d,
+        &[
+            "fit-superquadric",
+            "--cloud",
+            out.join("object-2.ply").to_str().unwrap(),
+            "--posed",
+            "--json",
+        ],
+    );
+    assert!(
+        posed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&posed.stderr)
+    );
+    let j: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&posed.stdout).trim()).unwrap();
+    assert_eq!(j["orientation"].as_array().map(Vec::len), Some(4), "{j}");
+    assert_eq!(
+        j["reply"].as_str().unwrap().split_whitespace().count(),
+        12,
+        "{j}"
+    );
     // A folder that holds something is never written into.
     let again = iolite(
         &d,

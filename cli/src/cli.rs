@@ -374,6 +374,10 @@ pub struct FitSuperquadricArgs {
     /// Pre-processing and fit settings (RON, `iolite_find_superquadric::FindSettings`).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Fit the 6D-pose superquadric (11 parameters, for objects that are not upright)
+    /// instead of the upright, table-constrained one.
+    #[arg(long)]
+    pub posed: bool,
     /// Print one JSON object (`center`, `yaw_deg`, `size`, `eps`, `residual`,
     /// `points_used`, `time_ms`, ...).
     #[arg(long)]

@@ -29,7 +29,8 @@ pub struct FitOptions {
     /// Weight of the squared residual of a point inside the surface (find-superquadric
     /// `--inside-penalty`, 1).
     pub inside_penalty: f64,
-    /// Weight of a pull towards smaller horizontal semi-axes, per point, in the metric
+    /// Weight of a pull towards smaller semi-axes (the horizontal ones when upright; all
+    /// three, at a tenth of the weight, when posed), per point, in the metric
     /// residuals' units (1e-3: about 30 um of bias on a 3 cm semi-axis the points fix). A
     /// one-sided view leaves the object's back free: without it a box or a cylinder seen
     /// from the front may stretch away from the camera at no cost; with it the fit takes
@@ -248,6 +249,18 @@ fn start_exponents(options: &FitOptions) -> impl Iterator<Item = f64> + Clone {
     std::iter::once(a).chain((b != a).then_some(b))
 }
 
+/// The share of [`FitOptions::size_prior`] the 6D fit uses.
+const POSED_PRIOR_SHARE: f64 = 0.1;
+
+/// The weight of the size prior's residuals for `points` points: none for the thesis cost,
+/// which has its own volume factor.
+fn size_pull(options: &FitOptions, points: usize) -> f64 {
+    match options.residual {
+        Residual::InOut => 0.0,
+        Residual::Radial | Residual::Normal => (options.size_prior * points as f64).sqrt(),
+    }
+}
+
 fn lm_settings() -> lm::Settings {
     lm::Settings {
         cost_tolerance: 1e-10,
@@ -406,12 +419,7 @@ pub fn fit_upright(
         e_hi,
     ]);
     let problem = UprightProblem {
-        size_pull: match options.residual {
-            Residual::InOut => 0.0,
-            Residual::Radial | Residual::Normal => {
-                (options.size_prior * points.len() as f64).sqrt()
-            }
-        },
+        size_pull: size_pull(options, points.len()),
         points,
         table_z: table,
         residual: options.residual,
@@ -475,6 +483,9 @@ pub fn fit_posed(points: &[Point3<f64>], options: &FitOptions) -> Result<Fit, Fi
         hi.x, hi.y, hi.z, inf, inf, inf, a_hi, a_hi, a_hi, e_hi, e_hi,
     ]);
     let problem = PosedProblem {
+        // A tenth of the weight: with three free axes and the rotation, the full prior
+        // shrinks the sides the points do fix (measured on the tilted-object tests).
+        size_pull: size_pull(options, points.len()) * POSED_PRIOR_SHARE.sqrt(),
         points,
         residual: options.residual,
         sqrt_inside_penalty: options.inside_penalty.sqrt(),

@@ -34,6 +34,8 @@ pub(crate) struct PosedProblem<'a> {
     pub(crate) residual: Residual,
     /// `sqrt` of the weight of points inside the surface.
     pub(crate) sqrt_inside_penalty: f64,
+    /// `sqrt(size_prior * points)`: the weight of the pull on the three semi-axes (0: none).
+    pub(crate) size_pull: f64,
     /// Lower bounds of the coordinates (infinite for the increment).
     pub(crate) lower: SVector<f64, N>,
     /// Upper bounds of the coordinates (infinite for the increment).
@@ -95,7 +97,19 @@ impl LeastSquares<N> for PosedProblem<'_> {
         jtr: &mut SVector<f64, N>,
     ) -> Option<f64> {
         let f = self.frame(s);
-        sum_of_squares(self.points.iter().map(|p| self.residual(&f, p)), jtj, jtr)
+        let prior = [6, 7, 8].map(|k| {
+            let mut j = [0.0; N];
+            j[k] = self.size_pull;
+            (self.size_pull * s.x[k], j)
+        });
+        sum_of_squares(
+            self.points
+                .iter()
+                .map(|p| self.residual(&f, p))
+                .chain(prior),
+            jtj,
+            jtr,
+        )
     }
 
     fn coordinates(&self, s: &Self::State) -> SVector<f64, N> {
@@ -137,6 +151,7 @@ mod tests {
         }
         for residual in [Residual::InOut, Residual::Radial, Residual::Normal] {
             let problem = PosedProblem {
+                size_pull: 0.3,
                 residual,
                 points: &points,
                 sqrt_inside_penalty: 1.5,

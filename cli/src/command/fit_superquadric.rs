@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 
 use anyhow::Context as _;
-use iolite_find_superquadric::{FindSettings, find};
+use iolite_find_superquadric::{FindSettings, Model, find, reply_text};
 use iolite_superquadric::read_cloud_file;
 use serde::Serialize;
 
@@ -15,8 +15,12 @@ use crate::cli::FitSuperquadricArgs;
 struct FitJson {
     /// Centre, root frame (m).
     center: [f64; 3],
-    /// Yaw about root z, degrees in [0, 360).
+    /// Yaw about root z, degrees in [0, 360) (a posed one's heading of its local x).
     yaw_deg: f64,
+    /// A posed superquadric's orientation, axis-angle `ax ay az theta` (rad); absent for
+    /// an upright one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    orientation: Option<[f64; 4]>,
     /// Semi-axes (m).
     size: [f64; 3],
     /// Exponents e1 (vertical), e2 (horizontal).
@@ -33,16 +37,19 @@ struct FitJson {
     table_z: Option<f64>,
     /// Milliseconds of the fit alone.
     time_ms: f64,
-    /// find-superquadric's reply.
+    /// find-superquadric's reply (12 numbers with the axis-angle for a posed one).
     reply: String,
 }
 
 /// Runs the command.
 pub fn run(args: &FitSuperquadricArgs) -> anyhow::Result<ExitCode> {
-    let settings: FindSettings = match &args.config {
+    let mut settings: FindSettings = match &args.config {
         Some(path) => read_ron(path)?,
         None => FindSettings::default(),
     };
+    if args.posed {
+        settings.model = Model::Posed;
+    }
     let cloud = read_cloud_file(&args.cloud)?;
     let found = find(&cloud.points, args.table, &settings)
         .with_context(|| format!("{}: no superquadric", args.cloud.display()))?;
@@ -51,6 +58,10 @@ pub fn run(args: &FitSuperquadricArgs) -> anyhow::Result<ExitCode> {
     let out = FitJson {
         center: sq.centre.into(),
         yaw_deg: sq.yaw.to_degrees().rem_euclid(360.0),
+        orientation: sq.orientation.map(|q| {
+            q.axis_angle()
+                .map_or([0.0, 0.0, 1.0, 0.0], |(a, t)| [a.x, a.y, a.z, t])
+        }),
         size: sq.axes,
         eps: [sq.e1, sq.e2],
         residual: found.fit.rms_radial_distance,
@@ -59,7 +70,7 @@ pub fn run(args: &FitSuperquadricArgs) -> anyhow::Result<ExitCode> {
         dropped: [r.non_finite, r.below_table, r.outliers, r.sampled_out],
         table_z: found.fit.table_z,
         time_ms: found.fit.elapsed.as_secs_f64() * 1e3,
-        reply: sq.to_original_reply(),
+        reply: reply_text(&sq),
     };
     if args.json {
         println!("{}", serde_json::to_string(&out)?);

@@ -1,16 +1,31 @@
 //! Pre-processing and fit, as find-superquadric runs them on one cloud.
 
 use iolite_superquadric::{
-    Fit, FitError, FitOptions, PreprocessError, PreprocessOptions, PreprocessReport, fit_upright,
-    preprocess,
+    Fit, FitError, FitOptions, PreprocessError, PreprocessOptions, PreprocessReport, Superquadric,
+    fit_posed, fit_upright, preprocess,
 };
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
+
+/// Which superquadric [`find`] fits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Model {
+    /// find-superquadric's: standing on the table, turned about the vertical only (9
+    /// parameters, its bottom kept above the table).
+    #[default]
+    Upright,
+    /// Vezzani et al.'s: any 6D pose (11 parameters), for objects that are not upright; the
+    /// table only removes points.
+    Posed,
+}
 
 /// What [`find`] does to a cloud: the pre-processing and the fit's options.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FindSettings {
+    /// The model fitted.
+    pub model: Model,
     /// Table removal, DBSCAN outlier rejection (keeping the largest cluster) and random
     /// sampling (find-superquadric's `--remove-outliers`, `--random-sample`).
     pub preprocess: PreprocessOptions,
@@ -41,8 +56,28 @@ pub enum FindError {
     Table,
 }
 
-/// Pre-processes `points` (root frame, metres) and fits the upright, table-constrained
-/// superquadric; `table_z` is the table's height (root z), estimated from the cloud when
+/// The reply text of `sq`: find-superquadric's `cx cy cz yaw_deg sx sy sz e1 e2` for an
+/// upright one, the 12 numbers `cx cy cz ax ay az theta sx sy sz e1 e2` (axis-angle, the form
+/// cardinal-points-grasp also reads) for a posed one.
+pub fn reply_text(sq: &Superquadric) -> String {
+    match sq.orientation {
+        None => sq.to_original_reply(),
+        Some(q) => {
+            let (axis, angle) = q
+                .axis_angle()
+                .map_or(([0.0, 0.0, 1.0], 0.0), |(a, t)| ([a.x, a.y, a.z], t));
+            let c = sq.centre;
+            let [a1, a2, a3] = sq.axes;
+            format!(
+                "{} {} {} {} {} {} {angle} {a1} {a2} {a3} {} {}",
+                c.x, c.y, c.z, axis[0], axis[1], axis[2], sq.e1, sq.e2
+            )
+        }
+    }
+}
+
+/// Pre-processes `points` (root frame, metres) and fits the superquadric of
+/// [`FindSettings::model`] (by default the upright, table-constrained one); `table_z` is the table's height (root z), estimated from the cloud when
 /// `None`.
 ///
 /// # Errors
@@ -57,7 +92,10 @@ pub fn find(
         return Err(FindError::Table);
     }
     let kept = preprocess(points, table_z, &settings.preprocess)?;
-    let fit = fit_upright(&kept.points, table_z, &settings.fit)?;
+    let fit = match settings.model {
+        Model::Upright => fit_upright(&kept.points, table_z, &settings.fit)?,
+        Model::Posed => fit_posed(&kept.points, &settings.fit)?,
+    };
     Ok(Found {
         fit,
         report: kept.report,
@@ -95,5 +133,30 @@ mod tests {
         ));
         let nan = vec![Point3::new(f64::NAN, 0.0, 0.0); 100];
         assert!(find(&nan, None, &FindSettings::default()).is_err());
+    }
+
+    #[test]
+    fn a_tilted_box_is_found_in_6d() {
+        let upright = Superquadric::upright(
+            Vector3::new(-0.35, 0.02, -0.08),
+            0.2,
+            [0.025, 0.035, 0.06],
+            0.2,
+            0.2,
+        );
+        let truth = upright.tilted(&Vector3::x_axis(), 0.6);
+        let cloud =
+            synthetic::partial_cloud(&truth, 1500, 0.001, 0.0, 4, Point3::new(0.0, 0.0, 0.3));
+        let settings = FindSettings {
+            model: Model::Posed,
+            ..FindSettings::default()
+        };
+        let found = find(&cloud, None, &settings).unwrap();
+        let sq = found.fit.superquadric;
+        assert!((sq.centre - truth.centre).norm() < 0.01, "{sq:?}");
+        assert!(sq.orientation.is_some());
+        let reply = reply_text(&sq);
+        assert_eq!(reply.split_whitespace().count(), 12, "{reply}");
+        assert_eq!(reply_text(&upright).split_whitespace().count(), 9);
     }
 }

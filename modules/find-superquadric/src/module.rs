@@ -29,7 +29,7 @@ use iolite_superquadric::{Dbscan, read_cloud_file};
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
-use crate::find::{FindSettings, Found, find};
+use crate::find::{FindSettings, Found, find, reply_text};
 
 /// The module's settings.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -101,13 +101,13 @@ impl FindSuperquadricModule {
             points.len(),
             found.fit.rms_radial_distance * 1e3,
             found.fit.elapsed.as_secs_f64() * 1e3,
-            found.fit.superquadric.to_original_reply()
+            reply_text(&found.fit.superquadric)
         );
         Ok(self.last.insert(found))
     }
 
     fn reply_fit(&mut self, points: Result<Vec<Point3<f64>>, String>) -> Reply {
-        match points.and_then(|p| self.fit(&p).map(|f| f.fit.superquadric.to_original_reply())) {
+        match points.and_then(|p| self.fit(&p).map(|f| reply_text(&f.fit.superquadric))) {
             Ok(text) => Reply::Send(Bottle::parse(&text).unwrap_or_default()),
             Err(reason) => nack(reason),
         }
@@ -224,7 +224,7 @@ impl Module for FindSuperquadricModule {
         for (envelope, points) in clouds {
             match self.fit(&points) {
                 Ok(found) => {
-                    let text = found.fit.superquadric.to_original_reply();
+                    let text = reply_text(&found.fit.superquadric);
                     self.out
                         .publish(BottleHeader { envelope }, text.as_bytes())?;
                 }
