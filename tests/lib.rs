@@ -9,6 +9,7 @@ mod util;
 
 mod cartesian_solver;
 mod gaze_ctrl;
+mod memory;
 mod ports_publish_subscribe;
 mod python_mask_publisher;
 mod reachability;

@@ -89,6 +89,17 @@ pub struct DemoArgs {
     /// The shipped scene (or scene file) to render when no --recording is given.
     #[arg(long, default_value = crate::command::demo::DEFAULT_SCENE)]
     pub scene: String,
+    /// The segmentation module the application runs.
+    #[arg(long, value_enum, default_value = "mask")]
+    pub segmentation: SegmentationMethod,
+    /// The objects to teach, `name u v` per line (a pixel of each in the first left image);
+    /// default: `objects.txt` beside the recording (`iolite sim` writes it).
+    #[arg(long)]
+    pub names: Option<PathBuf>,
+    /// End with one JSON line: `objects`, a list of `{name, ok, hand, pose, ik_pos_err,
+    /// total_ms, ...}`.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Settings of sfm's stereo matcher shared by the stereo commands.

@@ -1,42 +1,79 @@
-//! `iolite demo`: the IOL pipeline on a recording, with no robot.
+//! `iolite demo`: the IOL grasping demo on a recording, with no robot.
 //!
 //! With no `--recording`, the demo first renders its default recording, the shipped
 //! `isolated` scene (`scripts/scenes/isolated.ron`, five objects on a wooden table, 10 stereo
 //! frames), into `OUT/recording`: the renderer is deterministic, so every run replays the same
-//! images and encoders. The demo then starts `sfm` and `data-player` on the recording in a
-//! private domain (or the one given with `--domain`), reads the stereo frames and what `sfm`
-//! makes of them, and writes what each stage produced into `OUT`:
+//! images and encoders. Then, in a private domain (or the one given with `--domain`):
 //!
-//! - `left.png`: the left image of the last stereo frame received;
-//! - `objects.png`: that image with the outlines of the recording's ground-truth instance
-//!   labels, one colour per object (recordings made by `iolite sim`);
-//! - `disparity.png`: `sfm`'s disparity of that frame (rectified left geometry, near red,
-//!   far blue, invalid black);
-//! - `cloud.ply`: `sfm`'s point cloud of that frame in the root frame, coloured.
+//! 1. it starts the application `scripts/apps/iol-grasping.ron` (embedded in the binary):
+//!    memory, both cartesian solvers, gaze-ctrl, find-superquadric, cardinal-points-grasp,
+//!    sfm, the segmentation (`--segmentation`), iol-manager and data-player looping over the
+//!    recording, each its own process, restarted if it dies;
+//! 2. it teaches iol-manager the objects' names from the file beside the recording
+//!    (`objects.txt`: `name u v` lines, which `iolite sim` writes) with `this <name> u v`;
+//! 3. it asks `grasp <name>` for every object and prints a table (hand, pose, IK error, time
+//!    per stage); iol-manager leaves `grasp-<name>.png` (labels, superquadric, candidates and
+//!    the chosen hand frame over the left image) and `object-<name>.ply` in `OUT`, memory its
+//!    database in `OUT/memory.ron`;
+//! 4. it stops every module.
+//!
+//! `--json` ends the output with one JSON line: `objects`, a list of `{name, ok, hand, pose,
+//! ik_pos_err, total_ms, ...}`.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, bail};
-use iolite_ports::{
-    Cloud, Context, Domain, Image, ModuleName, PixelFormat, PortName, Received, RpcClient, Stereo,
-    StereoHeader, Subscriber,
-};
-use iolite_recording::{Recording, write_ply};
+use iolite_ports::{Bottle, Context, Domain, ModuleName, PortName, RpcClient, Value};
+use serde::Serialize;
 
-use crate::cli::DemoArgs;
-use crate::command::process::ModuleProcess;
-use crate::command::sim::simulate_shipped;
-use crate::command::stereo::disparity_picture;
+use crate::cli::{DemoArgs, SegmentationMethod};
+use crate::command::run_app::{App, Application};
+use crate::command::sim::{NAMES_FILE, simulate_shipped};
 
 /// The scene rendered when no recording is given.
 pub const DEFAULT_SCENE: &str = "isolated";
 
-/// How long the player may take to start and the stream to deliver its first frame.
-const START_TIMEOUT: Duration = Duration::from_secs(20);
-/// How long the stream may be silent once playing before the demo stops waiting.
-const FRAME_TIMEOUT: Duration = Duration::from_secs(3);
+/// The application the demo runs.
+const APP: &str = include_str!("../../../scripts/apps/iol-grasping.ron");
+/// The manager's RPC port.
+const MANAGER: &str = "/iolStateMachineHandler/human:rpc";
+/// How long each module may take to start.
+const START_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long the pipeline may take to deliver its first complete frame.
+const FIRST_FRAME_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long one grasp may take, retries included (a module restarting).
+const GRASP_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// One object's result.
+#[derive(Debug, Serialize)]
+pub struct ObjectResult {
+    /// Its name.
+    pub name: String,
+    /// Whether a grasp was found.
+    pub ok: bool,
+    /// The hand.
+    pub hand: Option<String>,
+    /// The hand pose, `x y z ax ay az theta` (root frame).
+    pub pose: Option<Vec<f64>>,
+    /// The position error of the pose the arm's solver reached (m).
+    pub ik_pos_err: Option<f64>,
+    /// Its orientation error (rad).
+    pub ik_ori_err: Option<f64>,
+    /// The superquadric, find-superquadric's 9 numbers.
+    pub superquadric: Option<Vec<f64>>,
+    /// Milliseconds per stage of the manager (`cloud`, `superquadric`, `grasp`, `ik`).
+    pub stage_ms: Vec<(String, f64)>,
+    /// Milliseconds of the whole grasp request, as the manager measured it.
+    pub total_ms: Option<f64>,
+    /// The frame used: sequence number and capture stamp.
+    pub frame: Option<(i64, f64)>,
+    /// Why there is no grasp.
+    pub reason: Option<String>,
+}
 
 /// Runs `iolite demo`.
 pub fn run(domain: Option<&str>, args: &DemoArgs) -> anyhow::Result<ExitCode> {
@@ -59,20 +96,29 @@ pub fn run(domain: Option<&str>, args: &DemoArgs) -> anyhow::Result<ExitCode> {
             dir
         }
     };
-    let rec = Recording::open(&recording)?;
+    let names_file = args
+        .names
+        .clone()
+        .unwrap_or_else(|| recording.join(NAMES_FILE));
+    let names = read_names(&names_file)?;
     let (private, domain) = match domain {
         Some(name) => (false, Domain::named(name)?),
         None => (true, Domain::named(&format!("demo{}", std::process::id()))?),
     };
-    let result = run_pipeline(&domain, &rec, &recording, &out);
+    let result = run_demo(&domain, args, &recording, &out, &names);
     if private {
-        // SAFETY: the domain is this run's own (named after its process id); the player has
-        // been stopped and every port of this process dropped when run_pipeline returned.
+        // SAFETY: the domain is this run's own (named after its process id); every module
+        // has been stopped and every port of this process dropped when run_demo returned.
         unsafe { domain.release() };
     }
-    result?;
+    let results = result?;
+    print_results(&results, args.json)?;
     eprintln!("demo: wrote {}", out.display());
-    Ok(ExitCode::SUCCESS)
+    Ok(if results.iter().all(|r| r.ok) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
 /// `base`, or else `base-2`, `base-3`, ...: the first name that does not exist.
@@ -86,205 +132,314 @@ fn first_free_folder(base: &Path) -> PathBuf {
     candidate
 }
 
-/// Starts a module in `domain` and waits for its ports.
-fn start_module(
-    ctx: &Context,
-    domain: &Domain,
-    binary: &str,
-    args: &[&str],
-    ports: &[&str],
-) -> anyhow::Result<ModuleProcess> {
-    let mut module = ModuleProcess::new(binary, args.iter().map(|a| a.to_string()).collect())?;
-    module.spawn(domain)?;
-    let ports: Vec<String> = ports.iter().map(|p| p.to_string()).collect();
-    if !module.wait_for_ports(ctx, domain, &ports, START_TIMEOUT)? {
-        bail!("{binary} did not start: {}", module.state);
+/// The `name u v` lines of a names file (`#` starts a comment).
+fn read_names(path: &Path) -> anyhow::Result<Vec<(String, f64, f64)>> {
+    let text = std::fs::read_to_string(path).with_context(|| {
+        format!(
+            "cannot read {} (the objects to teach: one `name u v` line each, a pixel of the \
+             object in the first left image; iolite sim writes it)",
+            path.display()
+        )
+    })?;
+    let mut names = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let words: Vec<&str> = line.split_whitespace().collect();
+        let parsed = match words[..] {
+            [name, u, v] => u
+                .parse::<f64>()
+                .ok()
+                .zip(v.parse::<f64>().ok())
+                .map(|(u, v)| (name.to_owned(), u, v)),
+            _ => None,
+        };
+        names.push(parsed.with_context(|| {
+            format!(
+                "{}:{}: expected `name u v`, got {line:?}",
+                path.display(),
+                i + 1
+            )
+        })?);
     }
-    Ok(module)
+    if names.is_empty() {
+        bail!("{} names no object", path.display());
+    }
+    Ok(names)
 }
 
-/// The message of `reader` for frame `seq` (the reader's queue holds the newest ones).
-fn message_for<M: iolite_ports::Message>(
-    reader: &Subscriber<M>,
-    seq: u64,
-    what: &str,
-) -> anyhow::Result<Received<M>> {
-    let until = Instant::now() + FRAME_TIMEOUT;
-    while let Some(left) = until.checked_duration_since(Instant::now()) {
-        if let Some(m) = reader.receive(Some(left))?
-            && m.envelope().seq == seq
-        {
-            return Ok(m);
+/// The application, adapted to this run: the recording, the segmentation, the output folder.
+fn application(args: &DemoArgs, recording: &Path, out: &Path) -> anyhow::Result<App> {
+    let mut app: App = ron::from_str(APP).context("the embedded application file")?;
+    let seg = match args.segmentation {
+        SegmentationMethod::Mask => "mask-segmentation",
+        SegmentationMethod::Lbp => "lbp-extract",
+    };
+    for m in &mut app.modules {
+        match m.binary.as_str() {
+            "mask-segmentation" | "lbp-extract" => m.binary = seg.to_owned(),
+            "data-player" => {
+                for a in &mut m.args {
+                    if a == "session" {
+                        *a = recording.to_string_lossy().into_owned();
+                    }
+                }
+            }
+            "memory" => {
+                for a in &mut m.args {
+                    if a == "memory_iol.ron" {
+                        *a = out.join("memory.ron").to_string_lossy().into_owned();
+                    }
+                }
+            }
+            "iol-manager" => m
+                .args
+                .extend(["--snapshots".to_owned(), out.to_string_lossy().into_owned()]),
+            _ => {}
         }
     }
-    bail!("no {what} for stereo frame {seq} within {FRAME_TIMEOUT:?}")
+    Ok(app)
 }
 
-/// Plays the recording through the modules and writes the stages' pictures.
-fn run_pipeline(
+/// Sends `words` to the manager; the reply, or why there is none.
+fn ask(ctx: &Context, words: &str, timeout: Duration) -> anyhow::Result<Bottle> {
+    let client = RpcClient::open(ctx.node(), PortName::new(MANAGER)?)?;
+    Ok(client.call(&Bottle::parse(words)?, timeout)?)
+}
+
+fn is_ack(b: &Bottle) -> bool {
+    b.get(0).and_then(Value::as_word).as_deref() == Some("ack")
+}
+
+fn reason(b: &Bottle) -> String {
+    b.values()[1..]
+        .iter()
+        .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_owned))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Starts the application, teaches the names, grasps every object, stops everything.
+fn run_demo(
     domain: &Domain,
-    rec: &Recording,
+    args: &DemoArgs,
     recording: &Path,
     out: &Path,
-) -> anyhow::Result<()> {
+    names: &[(String, f64, f64)],
+) -> anyhow::Result<Vec<ObjectResult>> {
     let ctx = Context::new(
         ModuleName::new(&format!("/iolite/demo{}", std::process::id()))?,
         domain.clone(),
     )?;
-    let mut sfm = start_module(
-        &ctx,
-        domain,
-        "sfm",
-        &["--stereo", "/yarpdataplayer/stereo:o"],
-        &["/SFM/rpc", "/SFM/disp:o", "/SFM/cloud:o"],
-    )?;
-    let dir = recording.to_string_lossy().into_owned();
-    let mut player = start_module(
-        &ctx,
-        domain,
-        "data-player",
-        &["--dir", &dir, "--autoplay", "false"],
-        &["/yarpdataplayer/rpc:i", "/yarpdataplayer/stereo:o"],
-    )?;
-    let stereo = ctx
-        .subscriber::<Stereo>("/yarpdataplayer/stereo:o")?
-        .depth(4)
-        .create()?;
-    let disparities = ctx.subscriber::<Image>("/SFM/disp:o")?.depth(4).create()?;
-    let clouds = ctx.subscriber::<Cloud>("/SFM/cloud:o")?.depth(4).create()?;
-    let player_rpc = RpcClient::open(ctx.node(), PortName::new("/yarpdataplayer/rpc:i")?)?;
-    let reply = player_rpc.call_text("play", Duration::from_secs(2))?;
-    if !reply.contains("ok") {
-        bail!("data-player refused to play: {reply}");
-    }
-    let expected = rec.part("left").map_or(0, |p| p.len());
-    let mut received = 0usize;
-    let mut last = None;
+    let app = application(args, recording, out)?;
+    eprintln!("demo: starting {} modules", app.modules.len());
     let started = Instant::now();
-    loop {
-        let wait = if received == 0 {
-            START_TIMEOUT.saturating_sub(started.elapsed())
-        } else {
-            FRAME_TIMEOUT
-        };
-        match stereo.receive(Some(wait))? {
-            Some(m) => {
-                received += 1;
-                let header = *m.header();
-                last = Some((header, m.payload().to_vec()));
-                if received >= expected {
+    let application = Application::start(app, &ctx, domain, START_TIMEOUT)?;
+    eprintln!(
+        "demo: modules up in {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
+    // A watcher restarts modules that die while the demo talks to them.
+    let stop = Arc::new(AtomicBool::new(false));
+    let watcher = {
+        let stop = Arc::clone(&stop);
+        std::thread::spawn(move || -> (Application, Option<String>) {
+            let mut application = application;
+            let mut error = None;
+            while !stop.load(Ordering::Relaxed) {
+                if let Err(e) = application.watch() {
+                    error = Some(format!("{e:#}"));
                     break;
                 }
+                std::thread::sleep(Duration::from_millis(50));
             }
-            None if received == 0 => bail!("no stereo frame from data-player in {START_TIMEOUT:?}"),
-            None => break,
+            application.stop();
+            (application, error)
+        })
+    };
+    let results = teach_and_grasp(&ctx, names);
+    stop.store(true, Ordering::Relaxed);
+    let (application, watch_error) = watcher
+        .join()
+        .map_err(|_| anyhow::anyhow!("the module watcher panicked"))?;
+    for (binary, n) in application.restarts() {
+        if n > 0 {
+            eprintln!("demo: {binary} was restarted {n} time(s)");
         }
     }
-    player.stop(Duration::from_secs(3));
-    let Some((header, payload)) = last else {
-        bail!("no stereo frame received");
-    };
-    let seq = header.envelope.seq;
-    eprintln!(
-        "demo: data-player: {received} of {expected} stereo frames received; last one seq {seq} at {:.3}, head {:?} deg, torso {:?} deg",
-        header.envelope.stamp, header.head, header.torso
-    );
-    write_left_and_objects(&header, &payload, recording, out)?;
-    // sfm: the disparity and the cloud of the last frame.
-    let disparity = message_for(&disparities, seq, "disparity from sfm")?;
-    let cloud = message_for(&clouds, seq, "cloud from sfm")?;
-    let sfm_rpc = RpcClient::open(ctx.node(), PortName::new("/SFM/rpc")?)?;
-    let stats = sfm_rpc.call_text("stats", Duration::from_secs(2))?;
-    sfm.stop(Duration::from_secs(3));
-    let valid = write_disparity_png(&disparity, &out.join("disparity.png"))?;
-    let file = std::fs::File::create_new(out.join("cloud.ply"))?;
-    write_ply(
-        std::io::BufWriter::new(file),
-        cloud
-            .payload()
-            .iter()
-            .map(|p| ([p.x, p.y, p.z], [p.r, p.g, p.b])),
-    )?;
-    eprintln!(
-        "demo: sfm: {:.1}% of the rectified left image has a disparity, {} points in the root frame; {stats}",
-        100.0 * valid,
-        cloud.payload().len()
-    );
-    Ok(())
+    if let Some(e) = watch_error {
+        bail!("watching the modules: {e}");
+    }
+    results
 }
 
-/// Writes `left.png` (the left image of the frame) and, for recordings with ground truth,
-/// `objects.png` (the outlines of its instance labels over it).
-fn write_left_and_objects(
-    header: &StereoHeader,
-    payload: &[u8],
-    recording: &Path,
-    out: &Path,
-) -> anyhow::Result<()> {
-    let left = header.left;
-    let (width, height) = (left.width, left.height);
-    if left.pixel_format() != Some(PixelFormat::Rgb8) {
-        bail!(
-            "the demo draws on rgb images; the left image is {:?}",
-            left.pixel_format()
+/// Teaches every name, then grasps every object.
+fn teach_and_grasp(
+    ctx: &Context,
+    names: &[(String, f64, f64)],
+) -> anyhow::Result<Vec<ObjectResult>> {
+    // The first complete frame (image, labels and cloud) takes a moment to come through.
+    let until = Instant::now() + FIRST_FRAME_TIMEOUT;
+    for (name, u, v) in names {
+        loop {
+            let reply = ask(
+                ctx,
+                &format!("this {name} {u} {v}"),
+                Duration::from_secs(10),
+            );
+            match reply {
+                Ok(b) if is_ack(&b) => {
+                    eprintln!("demo: taught {name} at ({u}, {v})");
+                    break;
+                }
+                Ok(b) if Instant::now() < until && reason(&b).contains("no complete frame") => {
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+                Ok(b) => bail!("teaching {name}: {}", reason(&b)),
+                Err(e) if Instant::now() < until => {
+                    log::debug!("teaching {name}: {e:#}; retrying");
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+                Err(e) => return Err(e.context(format!("teaching {name}"))),
+            }
+        }
+    }
+    let mut results = Vec::new();
+    for (name, ..) in names {
+        results.push(grasp(ctx, name));
+    }
+    Ok(results)
+}
+
+/// Asks for one grasp, retrying while a module restarts.
+fn grasp(ctx: &Context, name: &str) -> ObjectResult {
+    let mut result = ObjectResult {
+        name: name.to_owned(),
+        ok: false,
+        hand: None,
+        pose: None,
+        ik_pos_err: None,
+        ik_ori_err: None,
+        superquadric: None,
+        stage_ms: Vec::new(),
+        total_ms: None,
+        frame: None,
+        reason: None,
+    };
+    let until = Instant::now() + GRASP_TIMEOUT;
+    loop {
+        match ask(ctx, &format!("grasp {name}"), Duration::from_secs(20)) {
+            Ok(b) if is_ack(&b) => {
+                read_grasp_reply(&b, &mut result);
+                result.ok = result.pose.is_some();
+                if !result.ok {
+                    result.reason = Some(format!("unexpected reply ({b})"));
+                }
+                return result;
+            }
+            Ok(b) => {
+                let why = reason(&b);
+                // A stage whose module is (re)starting answers with its port's error.
+                let transient = why.contains("not found")
+                    || why.contains("no server")
+                    || why.contains("timed out")
+                    || why.contains("no complete frame");
+                if !(transient && Instant::now() < until) {
+                    result.reason = Some(why);
+                    return result;
+                }
+            }
+            Err(e) if Instant::now() < until => log::debug!("grasp {name}: {e:#}; retrying"),
+            Err(e) => {
+                result.reason = Some(format!("{e:#}"));
+                return result;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(300));
+    }
+}
+
+/// Fills `r` from the manager's `[ack] hand (pose) (ik_pos_err e) ...` reply.
+fn read_grasp_reply(b: &Bottle, r: &mut ObjectResult) {
+    let v = b.values();
+    r.hand = v.get(1).and_then(Value::as_word).map(|w| w.into_owned());
+    r.pose = v
+        .get(2)
+        .and_then(Value::as_list)
+        .and_then(|l| l.iter().map(Value::as_float).collect());
+    for item in v.iter().skip(3).filter_map(Value::as_list) {
+        let vals = item.values();
+        let key = vals.first().and_then(Value::as_word);
+        match (key.as_deref(), &vals[1..]) {
+            (Some("ik_pos_err"), [x]) => r.ik_pos_err = x.as_float(),
+            (Some("ik_ori_err"), [x]) => r.ik_ori_err = x.as_float(),
+            (Some("frame"), [seq, stamp]) => r.frame = seq.as_int().zip(stamp.as_float()),
+            (Some("ms"), stages) => {
+                for s in stages.iter().filter_map(Value::as_list) {
+                    if let [k, t] = s.values() {
+                        let (Some(k), Some(t)) = (k.as_word(), t.as_float()) else {
+                            continue;
+                        };
+                        if k == "total" {
+                            r.total_ms = Some(t);
+                        } else {
+                            r.stage_ms.push((k.into_owned(), t));
+                        }
+                    }
+                }
+            }
+            (Some("superquadric"), [Value::List(l)]) => {
+                r.superquadric = l.iter().map(Value::as_float).collect();
+            }
+            _ => {}
+        }
+    }
+}
+
+fn print_results(results: &[ObjectResult], json: bool) -> anyhow::Result<()> {
+    println!(
+        "| object | hand | pose (x y z ax ay az theta) | IK error mm | cloud ms | superquadric ms | grasp ms | IK ms | total ms |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for r in results {
+        if !r.ok {
+            println!(
+                "| {} | - | no grasp: {} | | | | | | |",
+                r.name,
+                r.reason.as_deref().unwrap_or("-")
+            );
+            continue;
+        }
+        let pose = r
+            .pose
+            .as_deref()
+            .unwrap_or_default()
+            .iter()
+            .map(|v| format!("{v:.3}"))
+            .collect::<Vec<_>>()
+            .join(" ");
+        let stage = |k: &str| {
+            r.stage_ms
+                .iter()
+                .find(|(s, _)| s == k)
+                .map_or("-".to_owned(), |(_, t)| format!("{t:.1}"))
+        };
+        println!(
+            "| {} | {} | {pose} | {:.1} | {} | {} | {} | {} | {:.1} |",
+            r.name,
+            r.hand.as_deref().unwrap_or("-"),
+            r.ik_pos_err.unwrap_or(f64::NAN) * 1e3,
+            stage("cloud"),
+            stage("superquadric"),
+            stage("grasp"),
+            stage("ik"),
+            r.total_ms.unwrap_or(f64::NAN)
         );
     }
-    let rgb = payload
-        .get(..left.byte_len())
-        .context("stereo frame shorter than its left image")?
-        .to_vec();
-    let mut image = image::RgbImage::from_raw(width, height, rgb)
-        .context("left image size disagrees with its header")?;
-    image.save(out.join("left.png"))?;
-    let labels_file = recording
-        .join("ground_truth")
-        .join(format!("{:05}_labels.png", header.envelope.seq));
-    if labels_file.is_file() {
-        let labels = image::open(&labels_file)
-            .with_context(|| format!("cannot read {}", labels_file.display()))?
-            .into_luma8();
-        if labels.dimensions() != (width, height) {
-            bail!(
-                "{} is {:?}, the image {width}x{height}",
-                labels_file.display(),
-                labels.dimensions()
-            );
-        }
-        super::picture::draw_outlines(&mut image, &labels);
-        image.save(out.join("objects.png"))?;
+    if json {
+        println!("{}", serde_json::json!({ "objects": results }));
     }
     Ok(())
-}
-
-/// Writes a float disparity image as a false-colour PNG (the largest disparity red, invalid
-/// black); returns the valid fraction.
-fn write_disparity_png(m: &Received<Image>, path: &Path) -> anyhow::Result<f64> {
-    let info = m.header().info();
-    if info.pixel_format() != Some(PixelFormat::Float32) || !info.is_consistent(m.payload().len()) {
-        bail!("the disparity from sfm is not a float image");
-    }
-    let values: Vec<f32> = m.payload()[..info.byte_len()]
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        .collect();
-    let finite = || values.iter().copied().filter(|d| d.is_finite());
-    let max = finite().fold(0.0f32, f32::max);
-    let valid = finite().count() as f64 / values.len().max(1) as f64;
-    disparity_picture(&values, info.width, info.height, max).save(path)?;
-    Ok(valid)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn free_folder_names_count_up() {
-        let dir = tempfile::tempdir().unwrap();
-        let base = dir.path().join("iolite-demo");
-        assert_eq!(first_free_folder(&base), base);
-        std::fs::create_dir(&base).unwrap();
-        let second = first_free_folder(&base);
-        assert_eq!(second, dir.path().join("iolite-demo-2"));
-    }
 }

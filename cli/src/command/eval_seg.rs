@@ -26,10 +26,10 @@ use iolite_segmentation::{
 use iolite_sfm::{Outcome, SfmSettings, StereoPipeline};
 use serde::Serialize;
 
-use super::picture::tinted_labels;
 use super::recorded_stereo::RecordedStereo;
 use super::ron_file::read_ron;
 use crate::cli::{EvalSegArgs, SegmentationMethod};
+use iolite_overlay::tinted_labels;
 
 /// Ground-truth objects with fewer visible pixels are not scored (slivers behind others).
 pub const MIN_OBJECT_AREA: u32 = 50;

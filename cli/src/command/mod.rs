@@ -7,7 +7,6 @@ pub mod demo;
 mod eval_seg;
 mod fit_superquadric;
 mod ik;
-mod picture;
 mod plan_grasp;
 mod port;
 mod process;

@@ -23,6 +23,7 @@ use std::time::Instant;
 use anyhow::{Context as _, bail};
 use iolite_find_superquadric::{FindSettings, find};
 use iolite_grasp::{Arm, GraspPlan, GraspSettings, Hand, plan};
+use iolite_overlay::{GraspPicture, tinted_labels};
 use iolite_ports::{CameraView, PixelFormat, PointXyzRgb};
 use iolite_recording::{Recording, write_ply};
 use iolite_segmentation::lbp::{LbpSegmenter, LbpSettings};
@@ -36,7 +37,6 @@ use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::eval_seg::read_truth;
-use super::picture::tinted_labels;
 use super::recorded_stereo::RecordedStereo;
 use super::ron_file::read_ron;
 use crate::cli::{PlanGraspArgs, PlanGraspLabels};
@@ -380,104 +380,6 @@ pub fn run(args: &PlanGraspArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The picture scale: lines and marks read better on an image twice the camera's size.
-const SCALE: u32 = 2;
-
-fn put(img: &mut image::RgbImage, x: i64, y: i64, c: [u8; 3]) {
-    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
-        img.put_pixel(x as u32, y as u32, image::Rgb(c));
-    }
-}
-
-/// A line `width` pixels wide between two picture points.
-fn line(img: &mut image::RgbImage, a: (f64, f64), b: (f64, f64), c: [u8; 3], width: i64) {
-    let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).clamp(1, 4000);
-    for s in 0..=steps {
-        let t = s as f64 / steps as f64;
-        let (x, y) = (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t);
-        for dx in 0..width {
-            for dy in 0..width {
-                put(img, x as i64 + dx, y as i64 + dy, c);
-            }
-        }
-    }
-}
-
-/// A filled square mark of side `2 r + 1` with a black rim, centred on `(x, y)`.
-fn mark(img: &mut image::RgbImage, (x, y): (f64, f64), r: i64, c: [u8; 3]) {
-    for dx in -r - 1..=r + 1 {
-        for dy in -r - 1..=r + 1 {
-            let rim = dx.abs() > r || dy.abs() > r;
-            put(
-                img,
-                x as i64 + dx,
-                y as i64 + dy,
-                if rim { [0, 0, 0] } else { c },
-            );
-        }
-    }
-}
-
-/// A point of the root frame in picture coordinates.
-fn to_picture(view: &CameraView, p: &Vector3<f64>) -> Option<(f64, f64)> {
-    let (u, v) = view.project([p.x as f32, p.y as f32, p.z as f32])?;
-    Some((u * f64::from(SCALE), v * f64::from(SCALE)))
-}
-
-/// A polyline through root-frame points.
-fn polyline(
-    img: &mut image::RgbImage,
-    view: &CameraView,
-    pts: &[Vector3<f64>],
-    c: [u8; 3],
-    width: i64,
-) {
-    for w in pts.windows(2) {
-        if let (Some(a), Some(b)) = (to_picture(view, &w[0]), to_picture(view, &w[1])) {
-            line(img, a, b, c, width);
-        }
-    }
-}
-
-/// `sign(v) |v|^e`.
-fn signed_pow(v: f64, e: f64) -> f64 {
-    v.signum() * v.abs().powf(e)
-}
-
-/// The superquadric's wireframe: 5 parallels and 8 meridians.
-fn wireframe(sq: &Superquadric) -> Vec<Vec<Vector3<f64>>> {
-    use std::f64::consts::{FRAC_PI_2, PI};
-    let r = sq.rotation();
-    let [a1, a2, a3] = sq.axes;
-    let at = |eta: f64, omega: f64| {
-        let ce = signed_pow(eta.cos(), sq.e1);
-        let local = Vector3::new(
-            a1 * ce * signed_pow(omega.cos(), sq.e2),
-            a2 * ce * signed_pow(omega.sin(), sq.e2),
-            a3 * signed_pow(eta.sin(), sq.e1),
-        );
-        sq.centre + r * local
-    };
-    let mut curves = Vec::new();
-    for k in 1..6 {
-        let eta = -FRAC_PI_2 + PI * f64::from(k) / 6.0;
-        curves.push(
-            (0..=48)
-                .map(|i| at(eta, 2.0 * PI * f64::from(i) / 48.0))
-                .collect(),
-        );
-    }
-    for k in 0..8 {
-        let omega = 2.0 * PI * f64::from(k) / 8.0;
-        curves.push(
-            (0..=24)
-                .map(|i| at(-FRAC_PI_2 + PI * f64::from(i) / 24.0, omega))
-                .collect(),
-        );
-    }
-    curves
-}
-
 fn write_picture(
     path: &Path,
     image: RgbImage<'_>,
@@ -489,41 +391,16 @@ fn write_picture(
     let (w, h) = (image.width(), image.height());
     let base = image::RgbImage::from_raw(w, h, image.data().to_vec()).context("image size")?;
     let gray = image::GrayImage::from_raw(w, h, labels.data().to_vec()).context("label size")?;
-    let tinted = tinted_labels(&base, &gray);
-    let mut img = image::imageops::resize(
-        &tinted,
-        w * SCALE,
-        h * SCALE,
-        image::imageops::FilterType::Nearest,
-    );
+    let project = |p: &Vector3<f64>| view.project([p.x as f32, p.y as f32, p.z as f32]);
+    let mut picture = GraspPicture::new(&tinted_labels(&base, &gray), &project);
     for sq in fitted.iter().flatten() {
-        for curve in wireframe(sq) {
-            polyline(&mut img, view, &curve, [255, 230, 0], 1);
-        }
+        picture.superquadric(sq);
     }
     for p in plans.iter().flatten() {
-        for r in &p.rejected {
-            if let Some(at) = to_picture(view, &r.pose.translation.vector) {
-                mark(&mut img, at, 1, [230, 30, 30]);
-            }
-        }
-        for g in &p.ranked {
-            if let Some(at) = to_picture(view, &g.pose.translation.vector) {
-                mark(&mut img, at, 2, [40, 230, 40]);
-            }
-        }
-        if let Some(best) = p.best() {
-            let o = best.pose.translation.vector;
-            for (axis, c) in [
-                (Vector3::x(), [255, 40, 40]),
-                (Vector3::y(), [40, 255, 40]),
-                (Vector3::z(), [60, 110, 255]),
-            ] {
-                let tip = o + best.pose.rotation * axis * 0.05;
-                polyline(&mut img, view, &[o, tip], c, 3);
-            }
-        }
+        picture.plan(p);
     }
-    img.save(path)
+    picture
+        .into_image()
+        .save(path)
         .with_context(|| format!("cannot write {}", path.display()))
 }

@@ -12,7 +12,7 @@
 //! - `NNNNN_labels.png`: the instance labels of the left camera image (8-bit, 0 = background
 //!   and table, object i = i + 1);
 //!
-//! and `objects.ron` (every object's name, label, pose in the root frame and, for
+//! and `objects.ron` (every object's name, label, pose and centre in the root frame and, for
 //! superquadrics, the exact parameters), `frames.ron` (per frame the encoders, both camera
 //! poses and the rectification's focal length and baseline) and `scene.ron` (the scene).
 
@@ -297,16 +297,67 @@ fn write_recording(world: &World, frames: &[StereoFrame], out: &Path) -> anyhow:
     }
     std::fs::write(gt.join("frames.ron"), frames_ron)?;
     std::fs::write(gt.join("objects.ron"), objects_ron(world))?;
+    if let Some(first) = frames.first() {
+        std::fs::write(out.join(NAMES_FILE), names_text(world, &first.left))?;
+    }
     std::fs::write(gt.join("scene.ron"), world.scene().to_ron())?;
     Ok(())
+}
+
+/// The file beside a recording that names its objects for `iolite demo`: `name u v` per
+/// line, a pixel of the object in the first left image.
+pub const NAMES_FILE: &str = "objects.txt";
+
+/// The teaching file of a rendered recording: for each visible object, the pixel of its
+/// label nearest the label's centroid in the first left image.
+fn names_text(world: &World, first: &iolite_sim::EyeImage) -> String {
+    let mut s = String::from(
+        "# The objects of this recording, for `iolite demo` (IOL's `this <name> u v`): one per\n# line, its name and a pixel (u v) of it in the first left image.\n",
+    );
+    let w = first.width as usize;
+    for (i, o) in world.objects().iter().enumerate() {
+        let label = i as u16 + 1;
+        let pixels: Vec<(f64, f64)> = first
+            .labels
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| **l == label)
+            .map(|(k, _)| ((k % w) as f64, (k / w) as f64))
+            .collect();
+        if pixels.is_empty() {
+            continue;
+        }
+        let n = pixels.len() as f64;
+        let (cu, cv) = pixels
+            .iter()
+            .fold((0.0, 0.0), |(a, b), (u, v)| (a + u / n, b + v / n));
+        let (u, v) = pixels
+            .iter()
+            .min_by(|a, b| {
+                let d = |p: &&(f64, f64)| (p.0 - cu).powi(2) + (p.1 - cv).powi(2);
+                d(a).total_cmp(&d(b))
+            })
+            .copied()
+            .unwrap_or((cu, cv));
+        let _ = writeln!(s, "{} {u} {v}", o.name);
+    }
+    s
 }
 
 /// The objects' ground truth as RON text.
 fn objects_ron(world: &World) -> String {
     let mut s = String::from(
-        "// Objects: label in the label images, pose in the root frame (x y z ax ay az theta),\n// superquadric parameters (semi-axes m, exponents e1 e2) where the shape is one.\n[\n",
+        "// Objects: label in the label images, pose in the root frame (x y z ax ay az theta),\n// centre (of the superquadric, or of the mesh's bounding box) in the root frame,\n// superquadric parameters (semi-axes m, exponents e1 e2) where the shape is one.\n[\n",
     );
     for (i, o) in world.objects().iter().enumerate() {
+        let t = o.pose.translation.vector;
+        let centre = match &o.geometry {
+            Geometry::Superquadric(_) => [t.x, t.y, t.z],
+            Geometry::Mesh(_) => {
+                let (lo, hi) = o.bounds();
+                [t.x, t.y, t.z + 0.5 * (hi.z - lo.z)]
+            }
+        };
         let shape = match &o.geometry {
             Geometry::Superquadric(sq) => format!(
                 "Superquadric(size: {:?}, exponents: {:?})",
@@ -316,7 +367,7 @@ fn objects_ron(world: &World) -> String {
         };
         let _ = writeln!(
             s,
-            "    (name: {:?}, label: {}, pose: {:?}, shape: {shape}),",
+            "    (name: {:?}, label: {}, pose: {:?}, centre: {centre:?}, shape: {shape}),",
             o.name,
             i + 1,
             pose_to_wire(&o.pose)

@@ -1,4 +1,4 @@
-//! Pictures of segmentations: label outlines and tinted labels over the left image.
+//! Segmentations: label outlines and tinted labels over the image.
 
 /// Colours of objects 1, 2, ... (label 0 is the background).
 const PALETTE: [[u8; 3]; 8] = [
@@ -18,7 +18,7 @@ fn colour(l: u8) -> [u8; 3] {
 }
 
 /// Paints the pixels of each labelled region that touch another label in its palette colour.
-pub(super) fn draw_outlines(image: &mut image::RgbImage, labels: &image::GrayImage) {
+pub fn draw_outlines(image: &mut image::RgbImage, labels: &image::GrayImage) {
     let (w, h) = labels.dimensions();
     for y in 0..h {
         for x in 0..w {
@@ -43,7 +43,7 @@ pub(super) fn draw_outlines(image: &mut image::RgbImage, labels: &image::GrayIma
 
 /// The labels over the image: each labelled pixel half its palette colour, with the
 /// outlines in full colour.
-pub(super) fn tinted_labels(image: &image::RgbImage, labels: &image::GrayImage) -> image::RgbImage {
+pub fn tinted_labels(image: &image::RgbImage, labels: &image::GrayImage) -> image::RgbImage {
     let mut out = image.clone();
     for (x, y, p) in out.enumerate_pixels_mut() {
         let l = labels.get_pixel(x, y)[0];
