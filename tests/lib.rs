@@ -8,6 +8,7 @@
 mod util;
 
 mod cartesian_solver;
+mod demo;
 mod gaze_ctrl;
 mod memory;
 mod ports_publish_subscribe;

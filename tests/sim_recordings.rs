@@ -1,7 +1,6 @@
 //! `iolite sim` writes a recording that data-player replays with its encoders, and
 //! ground-truth disparity that agrees with the geometry of the table.
 
-use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
@@ -11,7 +10,7 @@ use iolite_recording::{FloatImage, Recording};
 use iolite_robots::math::{Point3, Vector3};
 use iolite_robots::{Head, Version};
 
-use crate::util::{Proc, bin, domain, encoders, iolite, rpc, simulate, wait_for_port};
+use crate::util::{Proc, bin, domain, encoders, rpc, simulate, wait_for_port};
 
 #[test]
 fn sim_recording_replays_with_its_encoders_and_is_never_overwritten() {
@@ -158,75 +157,4 @@ fn graspa_layouts_render_their_objects() {
         .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("layouts 0, 1 and 2"));
-}
-
-/// Every file under `dir`, as (path relative to it, contents), sorted.
-fn files_under(dir: &Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_owned()];
-    while let Some(d) = stack.pop() {
-        for entry in std::fs::read_dir(&d).unwrap() {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                stack.push(path);
-            } else {
-                let rel = path.strip_prefix(dir).unwrap().to_owned();
-                out.push((rel, std::fs::read(&path).unwrap()));
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
-#[test]
-fn demo_renders_the_same_default_recording_every_time_and_replays_all_of_it() {
-    let d = domain("demo");
-    let tmp = tempfile::tempdir().unwrap();
-    let mut recordings = Vec::new();
-    for run in ["a", "b"] {
-        let out = tmp.path().join(run);
-        let st = iolite(&d, &["demo", "--out", out.to_str().unwrap()]);
-        let stderr = String::from_utf8_lossy(&st.stderr);
-        assert!(st.status.success(), "iolite demo: {stderr}");
-        assert!(
-            stderr.contains("10 of 10 stereo frames received"),
-            "{stderr}"
-        );
-        // The outlines of the five objects are drawn over the received left image.
-        let left = image::open(out.join("left.png")).unwrap().into_rgb8();
-        let objects = image::open(out.join("objects.png")).unwrap().into_rgb8();
-        let changed = left
-            .pixels()
-            .zip(objects.pixels())
-            .filter(|(a, b)| a != b)
-            .count();
-        assert!(changed > 200, "{changed} outline pixels");
-        // sfm's stage: a disparity picture and a PLY cloud of the last frame.
-        let disparity = image::open(out.join("disparity.png")).unwrap().into_rgb8();
-        assert_eq!(disparity.dimensions(), (320, 240));
-        let ply = std::fs::read(out.join("cloud.ply")).unwrap();
-        let header = String::from_utf8_lossy(&ply[..200.min(ply.len())]).into_owned();
-        let vertices: usize = header
-            .lines()
-            .find_map(|l| l.strip_prefix("element vertex "))
-            .and_then(|n| n.parse().ok())
-            .unwrap_or_else(|| panic!("{header}"));
-        assert!(vertices > 30_000, "{vertices} points");
-        recordings.push(files_under(&out.join("recording")));
-    }
-    assert!(recordings[0].len() > 40, "{} files", recordings[0].len());
-    assert_eq!(
-        recordings[0].iter().map(|f| &f.0).collect::<Vec<_>>(),
-        recordings[1].iter().map(|f| &f.0).collect::<Vec<_>>()
-    );
-    for (a, b) in recordings[0].iter().zip(&recordings[1]) {
-        assert!(a.1 == b.1, "{} differs between two runs", a.0.display());
-    }
-    // An existing output folder is refused, not written into.
-    let again = iolite(
-        &d,
-        &["demo", "--out", tmp.path().join("a").to_str().unwrap()],
-    );
-    assert!(!again.status.success());
 }

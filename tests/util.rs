@@ -259,3 +259,22 @@ pub fn encoders(rec: &iolite_recording::Recording, i: usize) -> ([f64; 3], [f64;
         values("/icub/head/state:o").try_into().unwrap(),
     )
 }
+
+/// Every file under `dir`, as (path relative to it, contents), sorted.
+pub fn files_under(dir: &Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_owned()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else {
+                let rel = path.strip_prefix(dir).unwrap().to_owned();
+                out.push((rel, std::fs::read(&path).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}

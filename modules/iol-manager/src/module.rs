@@ -335,6 +335,11 @@ impl ManagerModule {
 
     fn grasp(&self, ctx: &Context, name: &str, hand: Option<Hand>) -> Result<GraspOutcome, String> {
         let start = Instant::now();
+        if !self.classifier.knows(name) {
+            return Err(format!(
+                "I do not know {name:?}: teach it with this {name} u v"
+            ));
+        }
         let frame = self.frame()?;
         let id = self.find_blob(&frame, name)?;
         let points = frame.points_of(id);
@@ -463,21 +468,22 @@ impl ManagerModule {
                 let name = word(1)
                     .filter(|n| n.parse::<f64>().is_err())
                     .ok_or("this <name> u v")?;
-                let frame = self.frame()?;
-                let id = match words.len() {
-                    3 => number(2)
+                let at = match words.len() {
+                    3 => Err(number(2)
                         .filter(|i| (1.0..=255.0).contains(i) && i.fract() == 0.0)
                         .map(|i| i as u8)
-                        .ok_or("this <name> <blob id 1-255>")?,
-                    4 => {
-                        let (u, v) = pixel(2)?;
-                        match frame.id_at(u, v) {
-                            Some(0) => return Err(format!("no object at ({u}, {v})")),
-                            Some(id) => id,
-                            None => return Err(format!("({u}, {v}) is outside the image")),
-                        }
-                    }
+                        .ok_or("this <name> <blob id 1-255>")?),
+                    4 => Ok(pixel(2)?),
                     _ => return Err("this <name> u v, or this <name> <blob id>".into()),
+                };
+                let frame = self.frame()?;
+                let id = match at {
+                    Err(id) => id,
+                    Ok((u, v)) => match frame.id_at(u, v) {
+                        Some(0) => return Err(format!("no object at ({u}, {v})")),
+                        Some(id) => id,
+                        None => return Err(format!("({u}, {v}) is outside the image")),
+                    },
                 };
                 let features = Features::of_blob(
                     &frame.image.rgb,

@@ -1,0 +1,288 @@
+//! `iolite demo` end to end: every module its own process, names taught from the file beside
+//! the recording, a grasp for every object checked against the scene's ground truth, a module
+//! killed mid-run, and the manager's refusals.
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use iolite_grasp::{Hand, HandGeometry};
+use iolite_robots::math::pose_from_wire;
+use nalgebra::Point3;
+
+use crate::util::{Proc, bin, domain, files_under, rpc, wait_for_port};
+
+/// A watchdog, not a timing assertion: the demo takes seconds.
+const WATCHDOG: Duration = Duration::from_secs(240);
+
+/// Runs `iolite demo ARGS --json` in `domain` to completion.
+fn demo(domain: &str, args: &[&str]) -> Output {
+    let mut child = Command::new(bin("iolite"))
+        .arg("demo")
+        .args(args)
+        .arg("--json")
+        .env("IOLITE_DOMAIN", domain)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > WATCHDOG {
+            let _ = child.kill();
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+fn json_of(out: &Output) -> serde_json::Value {
+    let text = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(text.lines().last().unwrap_or("")).unwrap_or_else(|e| {
+        panic!(
+            "no JSON line ({e}): {text}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+/// The true centres of a sim recording's objects, by name.
+fn true_centres(recording: &Path) -> Vec<(String, [f64; 3])> {
+    #[derive(serde::Deserialize)]
+    struct Truth {
+        name: String,
+        centre: Vec<f64>,
+    }
+    let text = std::fs::read_to_string(recording.join("ground_truth/objects.ron")).unwrap();
+    let truth: Vec<Truth> = ron::from_str(&text).unwrap();
+    truth
+        .into_iter()
+        .map(|t| (t.name, [t.centre[0], t.centre[1], t.centre[2]]))
+        .collect()
+}
+
+/// The lowest corner of the hand's box at the wire pose `pose`.
+fn box_bottom(hand: &str, pose: &[f64]) -> f64 {
+    let hand: Hand = hand.parse().unwrap();
+    let pose = pose_from_wire(&pose.try_into().unwrap()).unwrap();
+    let b = HandGeometry::icub(hand).bounding_box;
+    let mut lowest = f64::INFINITY;
+    for &x in &b[0..2] {
+        for &y in &b[2..4] {
+            for &z in &b[4..6] {
+                lowest = lowest.min((pose * Point3::new(x, y, z)).z);
+            }
+        }
+    }
+    lowest
+}
+
+#[test]
+fn the_demo_grasps_every_object_of_the_default_scene() {
+    let d = domain("demoiso");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("a");
+    let run = demo(&d, &["--out", out.to_str().unwrap()]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let json = json_of(&run);
+    let objects = json["objects"].as_array().unwrap();
+    let truth = true_centres(&out.join("recording"));
+    assert_eq!(objects.len(), truth.len(), "{json}");
+    for o in objects {
+        let name = o["name"].as_str().unwrap();
+        assert_eq!(o["ok"], true, "{name}: {o}");
+        assert!(o["ik_pos_err"].as_f64().unwrap() < 0.01, "{o}");
+        assert!(o["total_ms"].as_f64().unwrap() > 0.0, "{o}");
+        let sq: Vec<f64> = o["superquadric"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let (_, centre) = truth.iter().find(|(n, _)| n == name).unwrap();
+        let err = ((sq[0] - centre[0]).powi(2)
+            + (sq[1] - centre[1]).powi(2)
+            + (sq[2] - centre[2]).powi(2))
+        .sqrt();
+        assert!(
+            err < 0.01,
+            "{name}: superquadric centre {:?} is {:.1} mm from {centre:?}",
+            &sq[..3],
+            err * 1e3
+        );
+        let pose: Vec<f64> = o["pose"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let bottom = box_bottom(o["hand"].as_str().unwrap(), &pose);
+        assert!(
+            bottom >= -0.15 - 1e-3,
+            "{name}: the hand box reaches {bottom} under the table at -0.15"
+        );
+        assert!(out.join(format!("grasp-{name}.png")).exists());
+        assert!(out.join(format!("object-{name}.ply")).exists());
+    }
+    let memory = std::fs::read_to_string(out.join("memory.ron")).unwrap();
+    assert!(
+        memory.contains("iolite memory") && memory.contains("mustard_bottle"),
+        "{memory}"
+    );
+    // The default recording is rendered the same way every time.
+    let again = tmp.path().join("b");
+    let second = demo(&d, &["--out", again.to_str().unwrap()]);
+    assert!(
+        second.status.success(),
+        "{}",
+        String::from_utf8_lossy(&second.stderr)
+    );
+    let (a, b) = (
+        files_under(&out.join("recording")),
+        files_under(&again.join("recording")),
+    );
+    assert!(a.len() > 40);
+    assert!(a == b, "the two renderings differ");
+    // An existing output folder is refused, not written into.
+    assert!(!demo(&d, &["--out", out.to_str().unwrap()]).status.success());
+}
+
+#[test]
+fn the_demo_grasps_in_clutter_with_mask_segmentation() {
+    let d = domain("democlu");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("c");
+    let run = demo(
+        &d,
+        &[
+            "--out",
+            out.to_str().unwrap(),
+            "--scene",
+            "clutter",
+            "--segmentation",
+            "mask",
+        ],
+    );
+    let json = json_of(&run);
+    let objects = json["objects"].as_array().unwrap();
+    let grasped = objects.iter().filter(|o| o["ok"] == true).count();
+    assert!(
+        grasped >= objects.len() - 1,
+        "{grasped} of {} grasped: {json}",
+        objects.len()
+    );
+    for o in objects.iter().filter(|o| o["ok"] == true) {
+        assert!(o["ik_pos_err"].as_f64().unwrap() < 0.01, "{o}");
+    }
+}
+
+/// The pid of the process of `binary` (its first 15 characters, as /proc shows them)
+/// running in `domain`.
+fn pid_of(binary: &str, domain: &str) -> Option<u32> {
+    let wanted = format!("IOLITE_DOMAIN={domain}");
+    let comm: String = binary.chars().take(15).collect();
+    std::fs::read_dir("/proc").ok()?.find_map(|e| {
+        let e = e.ok()?;
+        let pid: u32 = e.file_name().to_str()?.parse().ok()?;
+        let name = std::fs::read_to_string(e.path().join("comm")).ok()?;
+        let env = std::fs::read(e.path().join("environ")).ok()?;
+        (name.trim() == comm && env.split(|b| *b == 0).any(|v| v == wanted.as_bytes()))
+            .then_some(pid)
+    })
+}
+
+#[test]
+fn a_module_killed_mid_run_is_restarted_and_the_demo_completes() {
+    let d = domain("demokill");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("k");
+    let mut child = Command::new(bin("iolite"))
+        .args(["demo", "--json", "--out", out.to_str().unwrap()])
+        .env("IOLITE_DOMAIN", &*d)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let mut log = Vec::new();
+    let start = Instant::now();
+    // Once the names are being taught, every module is up: kill find-superquadric.
+    let mut killed = false;
+    while start.elapsed() < WATCHDOG {
+        let Ok(line) = rx.recv_timeout(Duration::from_secs(1)) else {
+            if child.try_wait().unwrap().is_some() {
+                break;
+            }
+            continue;
+        };
+        if !killed && line.contains("demo: taught") {
+            let pid = pid_of("find-superquadric", &d)
+                .expect("find-superquadric runs in the demo's domain");
+            // SAFETY: kill(2) with a pid just read from /proc; the worst case is ESRCH.
+            unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+            killed = true;
+        }
+        log.push(line);
+    }
+    let output = child.wait_with_output().unwrap();
+    let log = log.join("\n");
+    assert!(killed, "the demo never taught a name: {log}");
+    assert!(output.status.success(), "{log}");
+    assert!(
+        log.contains("find-superquadric died") && log.contains("restart 1"),
+        "{log}"
+    );
+    let text = String::from_utf8_lossy(&output.stdout);
+    let json: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert!(
+        json["objects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|o| o["ok"] == true),
+        "{json}"
+    );
+}
+
+#[test]
+fn the_manager_refuses_malformed_commands_and_unknown_objects() {
+    let d = domain("mgrbad");
+    let _m = Proc::start("iol-manager", &d, &["--name", "/mgrt"]);
+    wait_for_port(&d, "/mgrt/human:rpc", Duration::from_secs(15));
+    for (words, needle) in [
+        (vec!["grasp"], "grasp <name>"),
+        (vec!["grasp", "octopus"], "do not know"),
+        (
+            vec!["grasp", "octopus", "both", "now"],
+            "a hand is left or right",
+        ),
+        (vec!["this", "octopus"], "this <name>"),
+        (vec!["this", "octopus", "10", "20"], "no complete frame"),
+        (vec!["what", "ten", "20"], "pixel"),
+        (vec!["where"], "where <name>"),
+        (vec!["forget", "octopus"], "do not know"),
+        (vec!["frobnicate"], "unknown command"),
+        (vec!["(1 2)"], "expected a word"),
+    ] {
+        let r = rpc(&d, "/mgrt/human:rpc", &words);
+        assert!(
+            r.starts_with("[nack]") && r.contains(needle),
+            "{words:?}: {r}"
+        );
+    }
+    assert_eq!(rpc(&d, "/mgrt/human:rpc", &["home"]), "[ack] home");
+    assert_eq!(rpc(&d, "/mgrt/human:rpc", &["names"]), "[ack] ()");
+}
