@@ -355,6 +355,23 @@ pub enum BenchCommand {
     /// Superquadric fit time and residual on partial clouds (iolite's cost and the thesis'),
     /// and grasp planning time for both arms (parallel and one-by-one IK).
     Superquadric(BenchSuperquadricArgs),
+    /// Latency from a stereo frame's capture to the ranked grasp of one object, per stage,
+    /// through the demo's modules.
+    Grasp(BenchGraspArgs),
+}
+
+/// `iolite bench grasp`
+#[derive(Debug, Args)]
+pub struct BenchGraspArgs {
+    /// Grasps timed (the objects in turn, each on another frame).
+    #[arg(long, default_value_t = 20)]
+    pub runs: usize,
+    /// A recording with `objects.txt` beside it (default: the `isolated` scene, rendered).
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
+    /// The segmentation module.
+    #[arg(long, value_enum, default_value = "mask")]
+    pub segmentation: SegmentationMethod,
 }
 
 /// `iolite bench superquadric`

@@ -133,7 +133,7 @@ fn first_free_folder(base: &Path) -> PathBuf {
 }
 
 /// The `name u v` lines of a names file (`#` starts a comment).
-fn read_names(path: &Path) -> anyhow::Result<Vec<(String, f64, f64)>> {
+pub(super) fn read_names(path: &Path) -> anyhow::Result<Vec<(String, f64, f64)>> {
     let text = std::fs::read_to_string(path).with_context(|| {
         format!(
             "cannot read {} (the objects to teach: one `name u v` line each, a pixel of the \
@@ -171,9 +171,13 @@ fn read_names(path: &Path) -> anyhow::Result<Vec<(String, f64, f64)>> {
 }
 
 /// The application, adapted to this run: the recording, the segmentation, the output folder.
-fn application(args: &DemoArgs, recording: &Path, out: &Path) -> anyhow::Result<App> {
+pub(super) fn application(
+    segmentation: SegmentationMethod,
+    recording: &Path,
+    out: &Path,
+) -> anyhow::Result<App> {
     let mut app: App = ron::from_str(APP).context("the embedded application file")?;
-    let seg = match args.segmentation {
+    let seg = match segmentation {
         SegmentationMethod::Mask => "mask-segmentation",
         SegmentationMethod::Lbp => "lbp-extract",
     };
@@ -203,17 +207,36 @@ fn application(args: &DemoArgs, recording: &Path, out: &Path) -> anyhow::Result<
     Ok(app)
 }
 
-/// Sends `words` to the manager; the reply, or why there is none.
-fn ask(ctx: &Context, words: &str, timeout: Duration) -> anyhow::Result<Bottle> {
-    let client = RpcClient::open(ctx.node(), PortName::new(MANAGER)?)?;
-    Ok(client.call(&Bottle::parse(words)?, timeout)?)
+/// The manager's RPC port, connected on first use and again after a failure (a restart).
+pub(super) struct Manager<'c> {
+    ctx: &'c Context,
+    client: Option<RpcClient>,
 }
 
-fn is_ack(b: &Bottle) -> bool {
+impl<'c> Manager<'c> {
+    /// Not connected yet.
+    pub(super) fn new(ctx: &'c Context) -> Self {
+        Self { ctx, client: None }
+    }
+
+    /// Sends `words`; the reply, or why there is none.
+    pub(super) fn ask(&mut self, words: &str, timeout: Duration) -> anyhow::Result<Bottle> {
+        let request = Bottle::parse(words)?;
+        let client = match self.client.take() {
+            Some(c) => c,
+            None => RpcClient::open(self.ctx.node(), PortName::new(MANAGER)?)?,
+        };
+        let reply = client.call(&request, timeout)?;
+        self.client = Some(client);
+        Ok(reply)
+    }
+}
+
+pub(super) fn is_ack(b: &Bottle) -> bool {
     b.get(0).and_then(Value::as_word).as_deref() == Some("ack")
 }
 
-fn reason(b: &Bottle) -> String {
+pub(super) fn reason(b: &Bottle) -> String {
     b.values()[1..]
         .iter()
         .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_owned))
@@ -233,7 +256,7 @@ fn run_demo(
         ModuleName::new(&format!("/iolite/demo{}", std::process::id()))?,
         domain.clone(),
     )?;
-    let app = application(args, recording, out)?;
+    let app = application(args.segmentation, recording, out)?;
     eprintln!("demo: starting {} modules", app.modules.len());
     let started = Instant::now();
     let application = Application::start(app, &ctx, domain, START_TIMEOUT)?;
@@ -280,15 +303,21 @@ fn teach_and_grasp(
     ctx: &Context,
     names: &[(String, f64, f64)],
 ) -> anyhow::Result<Vec<ObjectResult>> {
+    let mut manager = Manager::new(ctx);
+    teach(&mut manager, names)?;
+    Ok(names
+        .iter()
+        .map(|(name, ..)| grasp(&mut manager, name))
+        .collect())
+}
+
+/// Teaches the manager every name (`this <name> u v`), waiting for its first frame.
+pub(super) fn teach(manager: &mut Manager<'_>, names: &[(String, f64, f64)]) -> anyhow::Result<()> {
     // The first complete frame (image, labels and cloud) takes a moment to come through.
     let until = Instant::now() + FIRST_FRAME_TIMEOUT;
     for (name, u, v) in names {
         loop {
-            let reply = ask(
-                ctx,
-                &format!("this {name} {u} {v}"),
-                Duration::from_secs(10),
-            );
+            let reply = manager.ask(&format!("this {name} {u} {v}"), Duration::from_secs(10));
             match reply {
                 Ok(b) if is_ack(&b) => {
                     eprintln!("demo: taught {name} at ({u}, {v})");
@@ -306,31 +335,34 @@ fn teach_and_grasp(
             }
         }
     }
-    let mut results = Vec::new();
-    for (name, ..) in names {
-        results.push(grasp(ctx, name));
+    Ok(())
+}
+
+impl ObjectResult {
+    /// An empty result for `name`.
+    pub fn named(name: &str) -> Self {
+        Self {
+            name: name.to_owned(),
+            ok: false,
+            hand: None,
+            pose: None,
+            ik_pos_err: None,
+            ik_ori_err: None,
+            superquadric: None,
+            stage_ms: Vec::new(),
+            total_ms: None,
+            frame: None,
+            reason: None,
+        }
     }
-    Ok(results)
 }
 
 /// Asks for one grasp, retrying while a module restarts.
-fn grasp(ctx: &Context, name: &str) -> ObjectResult {
-    let mut result = ObjectResult {
-        name: name.to_owned(),
-        ok: false,
-        hand: None,
-        pose: None,
-        ik_pos_err: None,
-        ik_ori_err: None,
-        superquadric: None,
-        stage_ms: Vec::new(),
-        total_ms: None,
-        frame: None,
-        reason: None,
-    };
+fn grasp(manager: &mut Manager<'_>, name: &str) -> ObjectResult {
+    let mut result = ObjectResult::named(name);
     let until = Instant::now() + GRASP_TIMEOUT;
     loop {
-        match ask(ctx, &format!("grasp {name}"), Duration::from_secs(20)) {
+        match manager.ask(&format!("grasp {name}"), Duration::from_secs(20)) {
             Ok(b) if is_ack(&b) => {
                 read_grasp_reply(&b, &mut result);
                 result.ok = result.pose.is_some();
@@ -362,7 +394,7 @@ fn grasp(ctx: &Context, name: &str) -> ObjectResult {
 }
 
 /// Fills `r` from the manager's `[ack] hand (pose) (ik_pos_err e) ...` reply.
-fn read_grasp_reply(b: &Bottle, r: &mut ObjectResult) {
+pub(super) fn read_grasp_reply(b: &Bottle, r: &mut ObjectResult) {
     let v = b.values();
     r.hand = v.get(1).and_then(Value::as_word).map(|w| w.into_owned());
     r.pose = v

@@ -1,5 +1,6 @@
 //! One file per verb; [`run`] dispatches.
 
+pub mod bench_grasp;
 pub mod bench_ik;
 pub mod bench_ports;
 pub mod bench_superquadric;
@@ -39,5 +40,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench(BenchCommand::Ports(args)) => bench_ports::run(domain, &args),
         Command::Bench(BenchCommand::Ik(args)) => bench_ik::run(&args),
         Command::Bench(BenchCommand::Superquadric(args)) => bench_superquadric::run(&args),
+        Command::Bench(BenchCommand::Grasp(args)) => bench_grasp::run(&args),
     }
 }

@@ -15,6 +15,8 @@
 //! and `objects.ron` (every object's name, label, pose and centre in the root frame and, for
 //! superquadrics, the exact parameters), `frames.ron` (per frame the encoders, both camera
 //! poses and the rectification's focal length and baseline) and `scene.ron` (the scene).
+//! Beside the parts, `objects.txt` names each object with a pixel of it in the first left
+//! image (`name u v` lines), for `iolite demo` to teach.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

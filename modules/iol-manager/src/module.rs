@@ -91,6 +91,8 @@ pub struct ManagerModule {
     classifier: Classifier,
     /// Memory ids of the names taught.
     memory_ids: Vec<(String, i64)>,
+    /// RPC clients of the modules asked, by port.
+    clients: std::cell::RefCell<std::collections::HashMap<String, RpcClient>>,
 }
 
 fn ack(values: impl IntoIterator<Item = Value>) -> Reply {
@@ -211,13 +213,36 @@ impl ManagerModule {
         Duration::from_secs_f64(self.settings.rpc_timeout.clamp(0.1, 600.0))
     }
 
-    /// Asks the module at `port` and returns its reply, or why there is none.
+    /// Asks the module at `port` and returns its reply, or why there is none. Clients are
+    /// kept from call to call; one that fails is dropped and the call tried once more on a
+    /// fresh one (the module may have been restarted).
     fn ask(&self, ctx: &Context, port: &str, request: &str) -> Result<Bottle, String> {
-        let name = PortName::new(port).map_err(|e| format!("{port}: {e}"))?;
-        let client = RpcClient::open(ctx.node(), name).map_err(|e| format!("{port}: {e}"))?;
-        let text = client
-            .call_text(request, self.timeout())
-            .map_err(|e| format!("{port}: {e}"))?;
+        let mut clients = self.clients.borrow_mut();
+        let mut last_error = String::new();
+        let mut text = None;
+        for _ in 0..2 {
+            let client = match clients.entry(port.to_owned()) {
+                std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    let name = PortName::new(port).map_err(|e| format!("{port}: {e}"))?;
+                    match RpcClient::open(ctx.node(), name) {
+                        Ok(c) => e.insert(c),
+                        Err(err) => return Err(format!("{port}: {err}")),
+                    }
+                }
+            };
+            match client.call_text(request, self.timeout()) {
+                Ok(t) => {
+                    text = Some(t);
+                    break;
+                }
+                Err(e) => {
+                    last_error = format!("{port}: {e}");
+                    clients.remove(port);
+                }
+            }
+        }
+        let text = text.ok_or(last_error)?;
         let reply = Bottle::parse(text.trim()).map_err(|e| format!("{port}: {e}"))?;
         match is_nack(&reply) {
             Some(reason) => Err(format!("{port}: {reason}")),
@@ -678,6 +703,7 @@ impl Module for ManagerModule {
             frames: Frames::new(s.frames_kept),
             classifier: Classifier::default(),
             memory_ids: Vec::new(),
+            clients: Default::default(),
             settings: s,
         })
     }
