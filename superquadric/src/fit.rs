@@ -69,6 +69,11 @@ pub struct FitOptions {
     /// Starts that go on after screening (1, and 0 counts as 1; at least the number of
     /// starts runs them all).
     pub finalists: usize,
+    /// With a table height given, the superquadric rests on it (its bottom at the table, as
+    /// IOL's objects stand; true), instead of only staying above it. The bottom centimetre
+    /// of an object is dropped with the table and often shadowed: without this the fit
+    /// floats its bottom at the lowest point seen. An estimated table is only a bound.
+    pub rest_on_table: bool,
     /// A fit whose RMS radial distance exceeds this is rejected (m, 0.02: real iCub clouds
     /// of household objects fit within 5 to 18 mm).
     pub max_residual: f64,
@@ -91,6 +96,7 @@ impl Default for FitOptions {
             max_iterations: 200,
             screening_iterations: 8,
             finalists: 1,
+            rest_on_table: true,
             max_residual: 0.02,
             min_points: 15,
         }
@@ -345,7 +351,8 @@ fn finish(
 /// above the table: find-superquadric's 9-parameter model.
 ///
 /// `table_z` is the support height (m, root z); when `None` it is estimated as
-/// [`estimate_table_z`] with [`FitOptions::table_quantile`]. Starts: the cloud's
+/// [`estimate_table_z`] with [`FitOptions::table_quantile`]. With a height given and
+/// [`FitOptions::rest_on_table`], the bottom sits on the table. Starts: the cloud's
 /// bounding box in frames turned by the principal horizontal heading plus
 /// [`FitOptions::yaw_starts`] steps over a quarter turn, sitting on the table, from each
 /// of [`FitOptions::start_exponents`]. Every start runs
@@ -407,10 +414,16 @@ pub fn fit_upright(
         e_lo,
         e_lo,
     ]);
+    // Resting on a table the caller knows: the bottom on it, not merely above it.
+    let max_gap = if table_z.is_some() && options.rest_on_table {
+        0.0
+    } else {
+        height
+    };
     let upper = SVector::<f64, { upright::N }>::from([
         stats.max.x + margin.x,
         stats.max.y + margin.y,
-        height,
+        max_gap,
         f64::INFINITY,
         a_hi,
         a_hi,

@@ -59,6 +59,8 @@ pub struct ObjectResult {
     pub hand: Option<String>,
     /// The hand pose, `x y z ax ay az theta` (root frame).
     pub pose: Option<Vec<f64>>,
+    /// The grasp's cost (cardinal-points-grasp's ranking; lower is better).
+    pub cost: Option<f64>,
     /// The position error of the pose the arm's solver reached (m).
     pub ik_pos_err: Option<f64>,
     /// Its orientation error (rad).
@@ -346,6 +348,7 @@ impl ObjectResult {
             ok: false,
             hand: None,
             pose: None,
+            cost: None,
             ik_pos_err: None,
             ik_ori_err: None,
             superquadric: None,
@@ -373,11 +376,8 @@ fn grasp(manager: &mut Manager<'_>, name: &str) -> ObjectResult {
             }
             Ok(b) => {
                 let why = reason(&b);
-                // A stage whose module is (re)starting answers with its port's error.
-                let transient = why.contains("not found")
-                    || why.contains("no server")
-                    || why.contains("timed out")
-                    || why.contains("no complete frame");
+                // A stage whose module is (re)starting: the manager says it is unavailable.
+                let transient = why.contains(" unavailable: ") || why.contains("no complete frame");
                 if !(transient && Instant::now() < until) {
                     result.reason = Some(why);
                     return result;
@@ -405,6 +405,7 @@ pub(super) fn read_grasp_reply(b: &Bottle, r: &mut ObjectResult) {
         let vals = item.values();
         let key = vals.first().and_then(Value::as_word);
         match (key.as_deref(), &vals[1..]) {
+            (Some("cost"), [x]) => r.cost = x.as_float(),
             (Some("ik_pos_err"), [x]) => r.ik_pos_err = x.as_float(),
             (Some("ik_ori_err"), [x]) => r.ik_ori_err = x.as_float(),
             (Some("frame"), [seq, stamp]) => r.frame = seq.as_int().zip(stamp.as_float()),
@@ -432,13 +433,13 @@ pub(super) fn read_grasp_reply(b: &Bottle, r: &mut ObjectResult) {
 
 fn print_results(results: &[ObjectResult], json: bool) -> anyhow::Result<()> {
     println!(
-        "| object | hand | pose (x y z ax ay az theta) | IK error mm | cloud ms | superquadric ms | grasp ms | IK ms | total ms |"
+        "| object | hand | pose (x y z ax ay az theta) | cost | IK error mm | cloud ms | superquadric ms | grasp ms | IK ms | total ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for r in results {
         if !r.ok {
             println!(
-                "| {} | - | no grasp: {} | | | | | | |",
+                "| {} | - | no grasp: {} | | | | | | | |",
                 r.name,
                 r.reason.as_deref().unwrap_or("-")
             );
@@ -459,9 +460,10 @@ fn print_results(results: &[ObjectResult], json: bool) -> anyhow::Result<()> {
                 .map_or("-".to_owned(), |(_, t)| format!("{t:.1}"))
         };
         println!(
-            "| {} | {} | {pose} | {:.1} | {} | {} | {} | {} | {:.1} |",
+            "| {} | {} | {pose} | {:.3} | {:.1} | {} | {} | {} | {} | {:.1} |",
             r.name,
             r.hand.as_deref().unwrap_or("-"),
+            r.cost.unwrap_or(f64::NAN),
             r.ik_pos_err.unwrap_or(f64::NAN) * 1e3,
             stage("cloud"),
             stage("superquadric"),

@@ -5,7 +5,7 @@
 //! 2. It is segmented (the recording's ground-truth labels, `mask-segmentation`'s geometric
 //!    source or `lbp-extract`); each blob's points are the cloud points that project into it.
 //! 3. The table plane is fitted to the whole cloud (RANSAC, as the geometric source does).
-//! 4. Each object's cloud is fitted ([`iolite_find_superquadric::find`], the table height
+//! 4. Each object's cloud is fitted ([`iolite_find_superquadric::find()`], the table height
 //!    under the object given), then its grasp planned for both arms
 //!    ([`iolite_grasp::plan`]), the other objects' superquadrics as obstacles.
 //!

@@ -11,7 +11,7 @@
 //!
 //! | request | reply |
 //! |---|---|
-//! | `((x y z [r g b [a]]) ...)`, or `points` / `fit` followed by the same | `cx cy cz yaw_deg sx sy sz e1 e2` (find-superquadric's 9 numbers), or `[nack] "reason"` |
+//! | `((x y z [r g b [a]]) ...)`, or `points` / `fit` followed by the same (after an optional `(table z)`: this cloud's table height) | `cx cy cz yaw_deg sx sy sz e1 e2` (find-superquadric's 9 numbers), or `[nack] "reason"` |
 //! | `fit_file PATH` | the same, for a cloud file (`x y z [r g b [a]]` lines or PLY) |
 //! | `set table z` / `set table none` / `get table` | the table height used (none: estimated from each cloud) |
 //! | `set remove-outliers (eps minpts)` / `set remove-outliers none` | DBSCAN on or off |
@@ -92,9 +92,10 @@ fn number(values: &[Value]) -> Option<f64> {
 }
 
 impl FindSuperquadricModule {
-    fn fit(&mut self, points: &[Point3<f64>]) -> Result<&Found, String> {
-        let found = find(points, self.settings.table_height, &self.settings.find)
-            .map_err(|e| e.to_string())?;
+    /// Fits `points`, on the table at `table` (this request's) or the setting's height.
+    fn fit(&mut self, points: &[Point3<f64>], table: Option<f64>) -> Result<&Found, String> {
+        let table = table.or(self.settings.table_height);
+        let found = find(points, table, &self.settings.find).map_err(|e| e.to_string())?;
         log::info!(
             "{} of {} points, residual {:.2} mm, {:.2} ms: {}",
             found.fit.points_used,
@@ -106,8 +107,8 @@ impl FindSuperquadricModule {
         Ok(self.last.insert(found))
     }
 
-    fn reply_fit(&mut self, points: Result<Vec<Point3<f64>>, String>) -> Reply {
-        match points.and_then(|p| self.fit(&p).map(|f| reply_text(&f.fit.superquadric))) {
+    fn reply_fit(&mut self, points: Result<Vec<Point3<f64>>, String>, table: Option<f64>) -> Reply {
+        match points.and_then(|p| self.fit(&p, table).map(|f| reply_text(&f.fit.superquadric))) {
             Ok(text) => Reply::Send(Bottle::parse(&text).unwrap_or_default()),
             Err(reason) => nack(reason),
         }
@@ -222,7 +223,7 @@ impl Module for FindSuperquadricModule {
             }
         }
         for (envelope, points) in clouds {
-            match self.fit(&points) {
+            match self.fit(&points, None) {
                 Ok(found) => {
                     let text = reply_text(&found.fit.superquadric);
                     self.out
@@ -238,14 +239,26 @@ impl Module for FindSuperquadricModule {
         let values = command.values();
         let word = values.first().and_then(Value::as_word);
         match word.as_deref() {
-            Some("points" | "fit") => self.reply_fit(bottle_points(&values[1..])),
+            Some("points" | "fit") => {
+                // An optional `(table z)` first: this cloud's table height.
+                let table = values.get(1).and_then(Value::as_list).and_then(|l| {
+                    (l.get(0).and_then(Value::as_word).as_deref() == Some("table"))
+                        .then(|| l.get(1).and_then(Value::as_float))
+                });
+                match table {
+                    Some(None) => nack("(table z): z must be a number"),
+                    Some(Some(z)) if !z.is_finite() => nack("(table z): z must be finite"),
+                    Some(Some(z)) => self.reply_fit(bottle_points(&values[2..]), Some(z)),
+                    None => self.reply_fit(bottle_points(&values[1..]), None),
+                }
+            }
             Some("fit_file") => {
                 let path = values.get(1).and_then(Value::as_str).map(Path::new);
                 let points = path
                     .ok_or_else(|| "fit_file <path>".to_owned())
                     .and_then(|p| read_cloud_file(p).map_err(|e| e.to_string()))
                     .map(|c| c.points);
-                self.reply_fit(points)
+                self.reply_fit(points, None)
             }
             Some("set") => {
                 let key = values
@@ -283,7 +296,7 @@ impl Module for FindSuperquadricModule {
             },
             Some(_) => Reply::Unknown,
             None if !values.is_empty() && values.iter().all(|v| v.as_list().is_some()) => {
-                self.reply_fit(bottle_points(values))
+                self.reply_fit(bottle_points(values), None)
             }
             None => Reply::Unknown,
         }
@@ -291,7 +304,7 @@ impl Module for FindSuperquadricModule {
 
     fn help(&self) -> Vec<String> {
         [
-            "((x y z [r g b [a]]) ...) or points|fit ((x y z) ...): cx cy cz yaw_deg sx sy sz e1 e2",
+            "((x y z [r g b [a]]) ...) or points|fit [(table z)] ((x y z) ...): cx cy cz yaw_deg sx sy sz e1 e2",
             "fit_file PATH",
             "get|set table (z|none)",
             "get|set remove-outliers ((eps minpts)|none)",

@@ -8,8 +8,10 @@
 //!    (paired by their envelopes);
 //! 2. the object's blob, named by [`classifier`] (colour and texture histograms, nearest
 //!    neighbour over what it was taught);
-//! 3. its partial cloud: the `sfm` points that project into the blob;
-//! 4. its superquadric from `find-superquadric` (`fit` on `/find-superquadric/points:rpc`);
+//! 3. its partial cloud: the `sfm` points that project into the blob, and the table's height
+//!    under it (a RANSAC plane of the whole cloud);
+//! 4. its superquadric from `find-superquadric` (`fit (table z) ...` on
+//!    `/find-superquadric/points:rpc`), resting on that table;
 //! 5. the ranked grasps from `cardinal-points-grasp` (`get_ranked_grasps` on
 //!    `/graspProcessor/cmd:rpc`);
 //! 6. the joints from the chosen arm's `cartesian-solver` (`askForPose`), and the error of the

@@ -5,7 +5,7 @@
 //! | `this <name> u v`, `this <name> <blob id>` | `ack <name> <blob id>`: the blob at (u, v) (or with that id) of the current frame is taught as `<name>` |
 //! | `what u v` | `ack <name> <distance>`, or `nack "..."` when nothing known is there |
 //! | `where <name>` | `ack <name> (u v) (x y z)`: the blob's centre in the image and its points' centroid (root frame, m) |
-//! | `grasp <name> [left\|right]` | `ack <hand> (x y z ax ay az theta) (ik_pos_err m) (ik_ori_err rad) (frame seq stamp) (ms (cloud c) (superquadric s) (grasp g) (ik i) (total t)) (superquadric ...)` |
+//! | `grasp <name> [left\|right]` | `ack <hand> (x y z ax ay az theta) (cost c) (ik_pos_err m) (ik_ori_err rad) (frame seq stamp) (ms (cloud c) (superquadric s) (grasp g) (ik i) (total t)) (superquadric ...)` |
 //! | `forget <name>`, `forget all` | `ack` |
 //! | `names` | `ack (<name> ...)` |
 //! | `home` | `ack home`: there is no motor layer to move |
@@ -23,7 +23,7 @@ use iolite_ports::{
     Subscriber, Value, Vocab,
 };
 use iolite_robots::math::pose_from_wire;
-use iolite_segmentation::packed_rgb;
+use iolite_segmentation::{GeometricSegmenter, GeometricSettings, Plane, packed_rgb};
 use iolite_superquadric::Superquadric;
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -93,6 +93,8 @@ pub struct ManagerModule {
     memory_ids: Vec<(String, i64)>,
     /// RPC clients of the modules asked, by port.
     clients: std::cell::RefCell<std::collections::HashMap<String, RpcClient>>,
+    /// The table plane of the last frame grasped in, by its sequence number.
+    table: std::cell::RefCell<Option<(u64, Option<Plane>)>>,
 }
 
 fn ack(values: impl IntoIterator<Item = Value>) -> Reply {
@@ -200,6 +202,7 @@ fn ranked_from(v: &Value) -> Option<RankedGrasp> {
 struct GraspOutcome {
     hand: Hand,
     pose: [f64; 7],
+    cost: f64,
     ik_pos_err: f64,
     ik_ori_err: f64,
     superquadric: Superquadric,
@@ -213,9 +216,11 @@ impl ManagerModule {
         Duration::from_secs_f64(self.settings.rpc_timeout.clamp(0.1, 600.0))
     }
 
-    /// Asks the module at `port` and returns its reply, or why there is none. Clients are
-    /// kept from call to call; one that fails is dropped and the call tried once more on a
-    /// fresh one (the module may have been restarted).
+    /// Asks the module at `port` and returns its reply, or why there is none: `"<port>
+    /// unavailable: ..."` when the module does not answer (not running, restarting, too
+    /// slow), `"<port>: <reason>"` when it refuses. Clients are kept from call to call; one
+    /// that fails is dropped and the call tried once more on a fresh one (the module may
+    /// have been restarted).
     fn ask(&self, ctx: &Context, port: &str, request: &str) -> Result<Bottle, String> {
         let mut clients = self.clients.borrow_mut();
         let mut last_error = String::new();
@@ -227,7 +232,7 @@ impl ManagerModule {
                     let name = PortName::new(port).map_err(|e| format!("{port}: {e}"))?;
                     match RpcClient::open(ctx.node(), name) {
                         Ok(c) => e.insert(c),
-                        Err(err) => return Err(format!("{port}: {err}")),
+                        Err(err) => return Err(format!("{port} unavailable: {err}")),
                     }
                 }
             };
@@ -237,7 +242,7 @@ impl ManagerModule {
                     break;
                 }
                 Err(e) => {
-                    last_error = format!("{port}: {e}");
+                    last_error = format!("{port} unavailable: {e}");
                     clients.remove(port);
                 }
             }
@@ -295,6 +300,26 @@ impl ManagerModule {
                 self.settings.image, self.settings.labels, self.settings.cloud
             )
         })
+    }
+
+    /// The table's height under (x, y) in `frame`: its plane fitted to the whole cloud
+    /// (RANSAC, as mask-segmentation does), once per frame; `None` when the cloud shows no
+    /// table.
+    fn table_under(&self, frame: &Frame<'_>, x: f64, y: f64) -> Option<f64> {
+        let seq = frame.envelope().seq;
+        let mut cache = self.table.borrow_mut();
+        if cache.as_ref().is_none_or(|(s, _)| *s != seq) {
+            let points: Vec<[f32; 3]> =
+                frame.cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect();
+            let camera = Vector3::from(frame.cloud.view.translation);
+            let plane = GeometricSegmenter::new(GeometricSettings::default())
+                .ok()
+                .and_then(|mut g| g.fit_table(&points, camera));
+            *cache = Some((seq, plane));
+        }
+        let plane = cache.as_ref().and_then(|(_, p)| *p)?;
+        let n = plane.normal;
+        (n.z.abs() > 0.5).then(|| (plane.offset - n.x * x - n.y * y) / n.z)
     }
 
     /// The blob of the current frame named `name`: the one nearest its examples.
@@ -368,6 +393,8 @@ impl ManagerModule {
         let frame = self.frame()?;
         let id = self.find_blob(&frame, name)?;
         let points = frame.points_of(id);
+        let c = centroid(&points);
+        let table = self.table_under(&frame, c[0], c[1]);
         let t_cloud = start.elapsed();
         if points.len() < 15 {
             return Err(format!(
@@ -375,8 +402,11 @@ impl ManagerModule {
                 points.len()
             ));
         }
-        let mut request = String::with_capacity(points.len() * 32 + 8);
+        let mut request = String::with_capacity(points.len() * 32 + 32);
         request.push_str("fit");
+        if let Some(z) = table {
+            request.push_str(&format!(" (table {z})"));
+        }
         for p in &points {
             request.push_str(&format!(" ({:.5} {:.5} {:.5})", p.x, p.y, p.z));
         }
@@ -434,6 +464,7 @@ impl ManagerModule {
         let outcome = GraspOutcome {
             hand: best.hand,
             pose,
+            cost: best.cost,
             ik_pos_err,
             ik_ori_err,
             superquadric: sq,
@@ -493,22 +524,28 @@ impl ManagerModule {
                 let name = word(1)
                     .filter(|n| n.parse::<f64>().is_err())
                     .ok_or("this <name> u v")?;
-                let at = match words.len() {
-                    3 => Err(number(2)
-                        .filter(|i| (1.0..=255.0).contains(i) && i.fract() == 0.0)
-                        .map(|i| i as u8)
-                        .ok_or("this <name> <blob id 1-255>")?),
-                    4 => Ok(pixel(2)?),
+                /// What `this` points at.
+                enum Pointed {
+                    Blob(u8),
+                    Pixel(u32, u32),
+                }
+                let pointed = match words.len() {
+                    3 => Pointed::Blob(
+                        number(2)
+                            .filter(|i| (1.0..=255.0).contains(i) && i.fract() == 0.0)
+                            .map(|i| i as u8)
+                            .ok_or("this <name> <blob id 1-255>")?,
+                    ),
+                    4 => {
+                        let (u, v) = pixel(2)?;
+                        Pointed::Pixel(u, v)
+                    }
                     _ => return Err("this <name> u v, or this <name> <blob id>".into()),
                 };
                 let frame = self.frame()?;
-                let id = match at {
-                    Err(id) => id,
-                    Ok((u, v)) => match frame.id_at(u, v) {
-                        Some(0) => return Err(format!("no object at ({u}, {v})")),
-                        Some(id) => id,
-                        None => return Err(format!("({u}, {v}) is outside the image")),
-                    },
+                let id = match pointed {
+                    Pointed::Blob(id) => id,
+                    Pointed::Pixel(u, v) => blob_at(&frame, u, v)?,
                 };
                 let features = Features::of_blob(
                     &frame.image.rgb,
@@ -526,11 +563,7 @@ impl ManagerModule {
             "what" => {
                 let (u, v) = pixel(1)?;
                 let frame = self.frame()?;
-                let id = match frame.id_at(u, v) {
-                    Some(0) => return Err(format!("no object at ({u}, {v})")),
-                    Some(id) => id,
-                    None => return Err(format!("({u}, {v}) is outside the image")),
-                };
+                let id = blob_at(&frame, u, v)?;
                 let f = Features::of_blob(
                     &frame.image.rgb,
                     &frame.labels.ids,
@@ -582,6 +615,7 @@ impl ManagerModule {
                 Ok(ack([
                     Value::from(o.hand.word()),
                     floats(&o.pose),
+                    group("cost", o.cost),
                     group("ik_pos_err", o.ik_pos_err),
                     group("ik_ori_err", o.ik_ori_err),
                     Value::List(Bottle::new().with("frame").with(o.seq as i64).with(o.stamp)),
@@ -624,6 +658,15 @@ impl ManagerModule {
                 "unknown command {other:?}: grasp, where, what, this, forget, names, home"
             )),
         }
+    }
+}
+
+/// The blob at pixel (u, v) of `frame`, or why there is none.
+fn blob_at(frame: &Frame<'_>, u: u32, v: u32) -> Result<u8, String> {
+    match frame.id_at(u, v) {
+        Some(0) => Err(format!("no object at ({u}, {v})")),
+        Some(id) => Ok(id),
+        None => Err(format!("({u}, {v}) is outside the image")),
     }
 }
 
@@ -704,6 +747,7 @@ impl Module for ManagerModule {
             classifier: Classifier::default(),
             memory_ids: Vec::new(),
             clients: Default::default(),
+            table: Default::default(),
             settings: s,
         })
     }
