@@ -9,7 +9,6 @@ use std::time::{Duration, Instant};
 
 use iolite_grasp::{Hand, HandGeometry};
 use iolite_robots::math::pose_from_wire;
-use nalgebra::Point3;
 
 use crate::util::{Proc, bin, domain, files_under, rpc, wait_for_port};
 
@@ -63,22 +62,6 @@ fn true_centres(recording: &Path) -> Vec<(String, [f64; 3])> {
         .collect()
 }
 
-/// The lowest corner of the hand's box at the wire pose `pose`.
-fn box_bottom(hand: &str, pose: &[f64]) -> f64 {
-    let hand: Hand = hand.parse().unwrap();
-    let pose = pose_from_wire(&pose.try_into().unwrap()).unwrap();
-    let b = HandGeometry::icub(hand).bounding_box;
-    let mut lowest = f64::INFINITY;
-    for &x in &b[0..2] {
-        for &y in &b[2..4] {
-            for &z in &b[4..6] {
-                lowest = lowest.min((pose * Point3::new(x, y, z)).z);
-            }
-        }
-    }
-    lowest
-}
-
 #[test]
 fn the_demo_grasps_every_object_of_the_default_scene() {
     let d = domain("demoiso");
@@ -122,7 +105,9 @@ fn the_demo_grasps_every_object_of_the_default_scene() {
             .iter()
             .map(|v| v.as_f64().unwrap())
             .collect();
-        let bottom = box_bottom(o["hand"].as_str().unwrap(), &pose);
+        let hand: Hand = o["hand"].as_str().unwrap().parse().unwrap();
+        let pose = pose_from_wire(&pose.try_into().unwrap()).unwrap();
+        let bottom = HandGeometry::icub(hand).lowest_corner(&pose);
         assert!(
             bottom >= -0.15 - 1e-3,
             "{name}: the hand box reaches {bottom} under the table at -0.15"
@@ -154,7 +139,7 @@ fn the_demo_grasps_every_object_of_the_default_scene() {
 }
 
 #[test]
-fn the_demo_grasps_in_clutter_with_mask_segmentation() {
+fn the_demo_grasps_in_clutter_with_mask_segmentation_and_names_unnamed_blobs() {
     let d = domain("democlu");
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("c");
@@ -180,6 +165,35 @@ fn the_demo_grasps_in_clutter_with_mask_segmentation() {
     for o in objects.iter().filter(|o| o["ok"] == true) {
         assert!(o["ik_pos_err"].as_f64().unwrap() < 0.01, "{o}");
     }
+    // A recording with no names file (as one from a robot): the first frame's blobs are
+    // named object1, object2, ... and grasped.
+    let recording = out.join("recording");
+    std::fs::remove_file(recording.join("objects.txt")).unwrap();
+    let unnamed = tmp.path().join("u");
+    let run = demo(
+        &d,
+        &[
+            "--out",
+            unnamed.to_str().unwrap(),
+            "--recording",
+            recording.to_str().unwrap(),
+        ],
+    );
+    let json = json_of(&run);
+    let objects = json["objects"].as_array().unwrap();
+    assert!(objects.len() >= 4, "{json}");
+    assert!(
+        objects
+            .iter()
+            .all(|o| o["name"].as_str().unwrap().starts_with("object")),
+        "{json}"
+    );
+    let grasped = objects.iter().filter(|o| o["ok"] == true).count();
+    assert!(
+        grasped >= objects.len() - 1,
+        "{grasped} of {} grasped: {json}",
+        objects.len()
+    );
 }
 
 /// The pid of the process of `binary` (its first 15 characters, as /proc shows them)

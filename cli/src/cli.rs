@@ -93,7 +93,8 @@ pub struct DemoArgs {
     #[arg(long, value_enum, default_value = "mask")]
     pub segmentation: SegmentationMethod,
     /// The objects to teach, `name u v` per line (a pixel of each in the first left image);
-    /// default: `objects.txt` beside the recording (`iolite sim` writes it).
+    /// default: `objects.txt` beside the recording (`iolite sim` writes it), and without one
+    /// the first frame's blobs are named object1, object2, ...
     #[arg(long)]
     pub names: Option<PathBuf>,
     /// End with one JSON line: `objects`, a list of `{name, ok, hand, pose, ik_pos_err,

@@ -96,6 +96,20 @@ impl HandGeometry {
         pose_from_wire(&self.grasp_transform)
     }
 
+    /// The height (root z) of the lowest corner of the hand's box with the hand at `pose`.
+    pub fn lowest_corner(&self, pose: &Pose) -> f64 {
+        let b = self.bounding_box;
+        let mut lowest = f64::INFINITY;
+        for &x in &b[0..2] {
+            for &y in &b[2..4] {
+                for &z in &b[4..6] {
+                    lowest = lowest.min((pose * nalgebra::Point3::new(x, y, z)).z);
+                }
+            }
+        }
+        lowest
+    }
+
     /// The box's half extents and its centre in the hand frame.
     pub fn box_half_extents_and_centre(&self) -> ([f64; 3], [f64; 3]) {
         let b = self.bounding_box;

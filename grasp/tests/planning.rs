@@ -2,9 +2,8 @@
 //! gives up.
 
 use iolite_grasp::{
-    Arm, GraspError, GraspPlan, GraspSettings, Hand, HandGeometry, Rejection, plan, raw_grasp_poses,
+    Arm, GraspError, GraspPlan, GraspSettings, Hand, Rejection, plan, raw_grasp_poses,
 };
-use iolite_robots::math::Pose;
 use iolite_superquadric::Superquadric;
 use nalgebra::{Point3, Vector3};
 
@@ -29,25 +28,11 @@ fn can(x: f64, y: f64) -> Superquadric {
     )
 }
 
-/// The lowest corner of the hand's box at `pose`, root z.
-fn box_bottom(pose: &Pose, hand: &HandGeometry) -> f64 {
-    let b = hand.bounding_box;
-    let mut lowest = f64::INFINITY;
-    for &x in &b[0..2] {
-        for &y in &b[2..4] {
-            for &z in &b[4..6] {
-                lowest = lowest.min((pose * Point3::new(x, y, z)).z);
-            }
-        }
-    }
-    lowest
-}
-
 fn check_ranked(plan: &GraspPlan, settings: &GraspSettings) {
     for g in &plan.ranked {
         assert!(g.pos_err < settings.position_error_threshold, "{g:?}");
         assert!(
-            box_bottom(&g.pose, settings.hand(g.hand)) >= TABLE - 1e-4,
+            settings.hand(g.hand).lowest_corner(&g.pose) >= TABLE - 1e-4,
             "hand box under the table: {g:?}"
         );
         let expected = settings.w * g.cost_orientation + (1.0 - settings.w) * g.cost_width;

@@ -257,6 +257,16 @@ pub enum Value {
 }
 
 impl Value {
+    /// A list of floats, `(1.0 2.5 ...)`.
+    pub fn floats(values: &[f64]) -> Value {
+        Value::List(values.iter().map(|x| Value::Float(*x)).collect())
+    }
+
+    /// A keyed pair, `(key value)`: the items of YARP's property lists and replies.
+    pub fn keyed(key: &str, value: impl Into<Value>) -> Value {
+        Value::List(Bottle::new().with(key).with(value))
+    }
+
     /// The integer, if this is an [`Value::Int`].
     pub fn as_int(&self) -> Option<i64> {
         match self {

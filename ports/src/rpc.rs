@@ -24,6 +24,13 @@ use crate::stream::{drain, wake_listener, wake_notifier};
 /// The largest request or reply accepted, in bytes.
 pub const MAX_MESSAGE_BYTES: usize = 4 << 20;
 
+/// A reply that says yes: `[ack]` followed by `values`.
+pub fn ack(values: impl IntoIterator<Item = Value>) -> Bottle {
+    let mut b = Bottle::new().with(Value::Vocab(Vocab::ACK));
+    b.extend(values);
+    b
+}
+
 /// The reply a server sends for a request it cannot read: `[nack] "reason"`.
 pub fn nack(reason: &str) -> Bottle {
     let mut b = Bottle::new();

@@ -11,6 +11,8 @@
 //!    recording, each its own process, restarted if it dies;
 //! 2. it teaches iol-manager the objects' names from the file beside the recording
 //!    (`objects.txt`: `name u v` lines, which `iolite sim` writes) with `this <name> u v`;
+//!    a recording without one has the blobs of its first frame named `object1`, `object2`,
+//!    ...;
 //! 3. it asks `grasp <name>` for every object and prints a table (hand, pose, IK error, time
 //!    per stage); iol-manager leaves `grasp-<name>.png` (labels, superquadric, candidates and
 //!    the chosen hand frame over the left image) and `object-<name>.ply` in `OUT`, memory its
@@ -98,16 +100,20 @@ pub fn run(domain: Option<&str>, args: &DemoArgs) -> anyhow::Result<ExitCode> {
             dir
         }
     };
-    let names_file = args
-        .names
-        .clone()
-        .unwrap_or_else(|| recording.join(NAMES_FILE));
-    let names = read_names(&names_file)?;
+    // The names to teach: the file given, else the one beside the recording, else none (the
+    // blobs of the first frame are then named object1, object2, ...).
+    let names = match &args.names {
+        Some(file) => Some(read_names(file)?),
+        None => {
+            let beside = recording.join(NAMES_FILE);
+            beside.exists().then(|| read_names(&beside)).transpose()?
+        }
+    };
     let (private, domain) = match domain {
         Some(name) => (false, Domain::named(name)?),
         None => (true, Domain::named(&format!("demo{}", std::process::id()))?),
     };
-    let result = run_demo(&domain, args, &recording, &out, &names);
+    let result = run_demo(&domain, args, &recording, &out, names.as_deref());
     if private {
         // SAFETY: the domain is this run's own (named after its process id); every module
         // has been stopped and every port of this process dropped when run_demo returned.
@@ -252,7 +258,7 @@ fn run_demo(
     args: &DemoArgs,
     recording: &Path,
     out: &Path,
-    names: &[(String, f64, f64)],
+    names: Option<&[(String, f64, f64)]>,
 ) -> anyhow::Result<Vec<ObjectResult>> {
     let ctx = Context::new(
         ModuleName::new(&format!("/iolite/demo{}", std::process::id()))?,
@@ -300,17 +306,59 @@ fn run_demo(
     results
 }
 
-/// Teaches every name, then grasps every object.
+/// Teaches every name (or names the first frame's blobs), then grasps every object.
 fn teach_and_grasp(
     ctx: &Context,
-    names: &[(String, f64, f64)],
+    names: Option<&[(String, f64, f64)]>,
 ) -> anyhow::Result<Vec<ObjectResult>> {
     let mut manager = Manager::new(ctx);
-    teach(&mut manager, names)?;
-    Ok(names
+    let taught: Vec<String> = match names {
+        Some(names) => {
+            teach(&mut manager, names)?;
+            names.iter().map(|(n, ..)| n.clone()).collect()
+        }
+        None => teach_blobs(&mut manager)?,
+    };
+    Ok(taught
         .iter()
-        .map(|(name, ..)| grasp(&mut manager, name))
+        .map(|name| grasp(&mut manager, name))
         .collect())
+}
+
+/// With no names file: names the blobs of the first complete frame `object1`, `object2`,
+/// ... (`this object<k> <k>`); returns the names.
+fn teach_blobs(manager: &mut Manager<'_>) -> anyhow::Result<Vec<String>> {
+    let until = Instant::now() + FIRST_FRAME_TIMEOUT;
+    let mut names = Vec::new();
+    let mut k = 1;
+    while k <= 255 {
+        let name = format!("object{k}");
+        match manager.ask(&format!("this {name} {k}"), Duration::from_secs(10)) {
+            Ok(b) if is_ack(&b) => {
+                names.push(name);
+                k += 1;
+            }
+            Ok(b) if reason(&b).contains("no complete frame") && Instant::now() < until => {
+                std::thread::sleep(Duration::from_millis(200));
+            }
+            Ok(b) if reason(&b).contains("no blob") => break,
+            Ok(b) => bail!("naming blob {k}: {}", reason(&b)),
+            Err(e) if Instant::now() < until => {
+                log::debug!("naming blob {k}: {e:#}; retrying");
+                std::thread::sleep(Duration::from_millis(200));
+            }
+            Err(e) => return Err(e.context(format!("naming blob {k}"))),
+        }
+    }
+    if names.is_empty() {
+        bail!("the segmentation found no object in the first frame");
+    }
+    eprintln!(
+        "demo: no {NAMES_FILE} beside the recording: named the first frame's {} blobs object1 to object{}",
+        names.len(),
+        names.len()
+    );
+    Ok(names)
 }
 
 /// Teaches the manager every name (`this <name> u v`), waiting for its first frame.

@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use iolite_grasp::{Arm, GraspPlan, GraspSettings, Hand, RankedGrasp, plan, raw_grasp_poses};
-use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, Vocab, reply_to};
+use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, reply_to};
 use iolite_robots::Version;
 use iolite_robots::math::pose_to_wire;
 use iolite_superquadric::Superquadric;
@@ -51,17 +51,7 @@ pub struct GraspModule {
 }
 
 fn ack(values: impl IntoIterator<Item = Value>) -> Reply {
-    let mut b = Bottle::new().with(Value::Vocab(Vocab::ACK));
-    b.extend(values);
-    Reply::Send(b)
-}
-
-fn floats(v: &[f64]) -> Value {
-    Value::List(v.iter().map(|x| Value::Float(*x)).collect())
-}
-
-fn group(key: &str, value: impl Into<Value>) -> Value {
-    Value::List(Bottle::new().with(key).with(value))
+    Reply::Send(iolite_ports::ack(values))
 }
 
 fn ranked_entry(g: &RankedGrasp) -> Value {
@@ -75,7 +65,7 @@ fn ranked_entry(g: &RankedGrasp) -> Value {
             .with(g.cost_width)
             .with(g.pos_err)
             .with(g.ori_err)
-            .with(floats(&g.wire_pose())),
+            .with(Value::floats(&g.wire_pose())),
     )
 }
 
@@ -134,13 +124,15 @@ impl GraspModule {
                     PlanAnswer::Hand => ack([Value::from(best.hand.word())]),
                     PlanAnswer::Best => ack([
                         Value::from(best.hand.word()),
-                        floats(&best.wire_pose()),
-                        group("cost", best.cost),
-                        group("pos_err", best.pos_err),
-                        group("ori_err", best.ori_err),
-                        group(
+                        Value::floats(&best.wire_pose()),
+                        Value::keyed("cost", best.cost),
+                        Value::keyed("pos_err", best.pos_err),
+                        Value::keyed("ori_err", best.ori_err),
+                        Value::keyed(
                             "q",
-                            floats(&best.q.iter().map(|v| v.to_degrees()).collect::<Vec<_>>()),
+                            Value::floats(
+                                &best.q.iter().map(|v| v.to_degrees()).collect::<Vec<_>>(),
+                            ),
                         ),
                     ]),
                     PlanAnswer::Ranked => {
@@ -152,7 +144,10 @@ impl GraspModule {
                 let poses = raw_grasp_poses(&sq, hand, &self.settings.planner)
                     .map_err(|e| e.to_string())?;
                 ack([Value::List(
-                    poses.iter().map(|p| floats(&pose_to_wire(p))).collect(),
+                    poses
+                        .iter()
+                        .map(|p| Value::floats(&pose_to_wire(p)))
+                        .collect(),
                 )])
             }
             GraspCommand::Get(key) => match key.as_str() {

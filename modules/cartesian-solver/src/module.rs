@@ -63,20 +63,14 @@ pub struct SolverModule {
 }
 
 fn ack(values: impl IntoIterator<Item = Value>) -> Reply {
-    let mut b = Bottle::new().with(Value::Vocab(Vocab::ACK));
-    b.extend(values);
-    Reply::Send(b)
-}
-
-fn floats(v: &[f64]) -> Value {
-    Value::List(v.iter().map(|x| Value::Float(*x)).collect())
+    Reply::Send(iolite_ports::ack(values))
 }
 
 fn group(key: &str, v: &[f64]) -> Value {
     Value::List(
         Bottle::new()
             .with(Value::Vocab(Vocab::new(key).expect("a short word")))
-            .with(floats(v)),
+            .with(Value::floats(v)),
     )
 }
 
@@ -148,8 +142,8 @@ impl SolverModule {
                 }
                 "tol" => ack([Value::Float(s.options.pos_tol)]),
                 "pose" => ack([mode_word(s.mode)]),
-                "rest_pos" => ack([floats(&s.rest().0)]),
-                "rest_weights" => ack([floats(&s.rest().1)]),
+                "rest_pos" => ack([Value::floats(&s.rest().0)]),
+                "rest_weights" => ack([Value::floats(&s.rest().1)]),
                 other => return Err(format!("get: unknown key {other:?}")),
             },
             SolverCommand::Set(key, values) => match key.as_str() {
@@ -195,7 +189,7 @@ impl SolverModule {
                         s.set_rest(None, Some(&v))?;
                     }
                     let (q, w) = s.rest();
-                    ack([floats(if key == "rest_pos" { &q } else { &w })])
+                    ack([Value::floats(if key == "rest_pos" { &q } else { &w })])
                 }
                 other => return Err(format!("set: unknown key {other:?}")),
             },

@@ -61,9 +61,7 @@ fn nack(reason: impl Into<String>) -> Reply {
 }
 
 fn ack(values: impl IntoIterator<Item = Value>) -> Reply {
-    let mut b = Bottle::new().with(Value::Vocab(Vocab::ACK));
-    b.extend(values);
-    Reply::Send(b)
+    Reply::Send(iolite_ports::ack(values))
 }
 
 /// The points of a Bottle cloud: lists of 3 to 7 numbers, x y z first.

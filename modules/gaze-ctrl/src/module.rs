@@ -7,7 +7,7 @@ use std::time::Duration;
 use iolite_calib::{Intrinsics, Resolution, StereoIntrinsics, parse_icub_eyes_ini};
 use iolite_ports::{
     Bottle, Context, Envelope, Flow, Joints, JointsHeader, Module, ModuleError, PortName,
-    Publisher, Reply, Subscriber, Value, Vocab, reply_to,
+    Publisher, Reply, Subscriber, Value, reply_to,
 };
 use iolite_robots::math::{Pose, Vector3, pose_to_wire};
 use iolite_robots::{GazeLimits, Head, Version, ray_midpoint};
@@ -85,15 +85,7 @@ pub struct GazeModule {
 }
 
 fn ack(values: impl IntoIterator<Item = Value>) -> Reply {
-    let mut b = Bottle::new().with(Value::Vocab(Vocab::ACK));
-    for v in values {
-        b.push(v);
-    }
-    Reply::Send(b)
-}
-
-fn floats(values: &[f64]) -> Value {
-    Value::List(values.iter().map(|v| Value::Float(*v)).collect())
+    Reply::Send(iolite_ports::ack(values))
 }
 
 impl GazeModule {
@@ -169,7 +161,7 @@ impl GazeModule {
                 };
                 let env = self.head.map(|(_, e)| e).unwrap_or_default();
                 ack([
-                    floats(&pose_to_wire(&pose)),
+                    Value::floats(&pose_to_wire(&pose)),
                     Value::List(Bottle::new().with(env.seq as i64).with(env.stamp)),
                 ])
             }
@@ -179,15 +171,15 @@ impl GazeModule {
                     .camera(eye)
                     .project(&local)
                     .ok_or("the point is behind the camera")?;
-                ack([floats(&[u, v])])
+                ack([Value::floats(&[u, v])])
             }
             GazeCommand::Mono(eye, u, v, z) => {
                 let x = self.mono_point(eye, u, v, z)?;
-                ack([floats(&[x.x, x.y, x.z])])
+                ack([Value::floats(&[x.x, x.y, x.z])])
             }
             GazeCommand::Stereo(pixels) => {
                 let x = self.stereo_point(pixels)?;
-                ack([floats(&[x.x, x.y, x.z])])
+                ack([Value::floats(&[x.x, x.y, x.z])])
             }
             GazeCommand::Proj(eye, u, v, [a, b, c, d]) => {
                 let (o, dir) = self.ray(eye, u, v)?;
@@ -201,7 +193,7 @@ impl GazeModule {
                     return Err("the plane is behind the camera".into());
                 }
                 let x = o + t * dir;
-                ack([floats(&[x.x, x.y, x.z])])
+                ack([Value::floats(&[x.x, x.y, x.z])])
             }
             GazeCommand::Fixation => {
                 let (head, _) = self.head.ok_or("no head encoders received yet")?;
@@ -209,7 +201,7 @@ impl GazeModule {
                     .head_model
                     .fixation_point(&self.torso, &head)
                     .map_err(|e| e.to_string())?;
-                ack([floats(&[f.x, f.y, f.z])])
+                ack([Value::floats(&[f.x, f.y, f.z])])
             }
             GazeCommand::LookMono(eye, u, v, z) => {
                 let target = self.mono_point(eye, u, v, z)?;
@@ -262,7 +254,7 @@ impl GazeModule {
                         .map_err(|e| e.to_string())?;
                     ack([])
                 } else {
-                    ack([floats(&s.head_deg), Value::Float(s.error)])
+                    ack([Value::floats(&s.head_deg), Value::Float(s.error)])
                 }
             }
             GazeCommand::Stop => ack([]),

@@ -98,17 +98,7 @@ pub struct ManagerModule {
 }
 
 fn ack(values: impl IntoIterator<Item = Value>) -> Reply {
-    let mut b = Bottle::new().with(Value::Vocab(Vocab::ACK));
-    b.extend(values);
-    Reply::Send(b)
-}
-
-fn floats(v: &[f64]) -> Value {
-    Value::List(v.iter().map(|x| Value::Float(*x)).collect())
-}
-
-fn group(key: &str, value: impl Into<Value>) -> Value {
-    Value::List(Bottle::new().with(key).with(value))
+    Reply::Send(iolite_ports::ack(values))
 }
 
 /// The numbers of a reply, after its `[ack]` if any.
@@ -593,8 +583,8 @@ impl ManagerModule {
                 let c = centroid(&frame.points_of(id));
                 Ok(ack([
                     Value::from(name),
-                    floats(&[su / n.max(1.0), sv / n.max(1.0)]),
-                    floats(&c),
+                    Value::floats(&[su / n.max(1.0), sv / n.max(1.0)]),
+                    Value::floats(&c),
                 ]))
             }
             "grasp" => {
@@ -610,14 +600,14 @@ impl ManagerModule {
                 let sq = &o.superquadric;
                 let mut ms = Bottle::new().with("ms");
                 for (k, v) in o.ms {
-                    ms.push(group(k, v));
+                    ms.push(Value::keyed(k, v));
                 }
                 Ok(ack([
                     Value::from(o.hand.word()),
-                    floats(&o.pose),
-                    group("cost", o.cost),
-                    group("ik_pos_err", o.ik_pos_err),
-                    group("ik_ori_err", o.ik_ori_err),
+                    Value::floats(&o.pose),
+                    Value::keyed("cost", o.cost),
+                    Value::keyed("ik_pos_err", o.ik_pos_err),
+                    Value::keyed("ik_ori_err", o.ik_ori_err),
                     Value::List(Bottle::new().with("frame").with(o.seq as i64).with(o.stamp)),
                     Value::List(ms),
                     Value::List(Bottle::new().with("superquadric").with(Value::List(

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, Vocab, reply_to};
+use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, reply_to};
 use serde::{Deserialize, Serialize};
 
 use crate::database::{Database, ID, Id, Property};
@@ -34,9 +34,7 @@ pub struct MemoryModule {
 }
 
 fn ack(values: impl IntoIterator<Item = Value>) -> Reply {
-    let mut b = Bottle::new().with(Value::Vocab(Vocab::ACK));
-    b.extend(values);
-    Reply::Send(b)
+    Reply::Send(iolite_ports::ack(values))
 }
 
 /// `(p v)`.
