@@ -67,7 +67,7 @@ pub use message::{
     PointXyzRgb, Stereo, StereoHeader, blobs_bottle,
 };
 pub use name::{MAX_PORT_NAME_LEN, ModuleName, PortName, PortNameError, PortNameErrorKind};
-pub use rpc::{MAX_MESSAGE_BYTES, RpcClient, RpcServer, ack, nack};
+pub use rpc::{MAX_MESSAGE_BYTES, RpcClient, RpcServer, ack, nack, reply_reason};
 pub use runtime::{
     Context, Ending, Flow, Module, ModuleError, Reply, RuntimeError, module_main, reply_to,
     resolve_settings, run, run_configured,

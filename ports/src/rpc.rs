@@ -41,6 +41,18 @@ pub fn nack(reason: &str) -> Bottle {
     b
 }
 
+/// What a reply says after its first word, as text (strings unquoted): the reason of a
+/// `[nack] "reason"`, the values of an `[ack] ...`.
+pub fn reply_reason(reply: &Bottle) -> String {
+    reply
+        .values()
+        .iter()
+        .skip(1)
+        .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_owned))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 type RpcFactory = RrFactory<ipc::Service, [u8], (), [u8], ()>;
 
 fn service_name(name: &PortName) -> Result<ServiceName, PortError> {

@@ -186,6 +186,12 @@ impl Plane {
     pub fn height(&self, p: &Vector3<f64>) -> f64 {
         self.normal.dot(p) - self.offset
     }
+
+    /// The plane's z at (x, y); `None` for a plane within 60 degrees of vertical.
+    pub fn z_at(&self, x: f64, y: f64) -> Option<f64> {
+        let n = self.normal;
+        (n.z.abs() > 0.5).then(|| (self.offset - n.x * x - n.y * y) / n.z)
+    }
 }
 
 /// What one frame's segmentation found, for logs and pictures.

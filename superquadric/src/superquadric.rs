@@ -176,6 +176,52 @@ impl Superquadric {
         )
     }
 
+    /// The wire reply: find-superquadric's 9 numbers for an upright superquadric
+    /// ([`to_original_reply`](Self::to_original_reply)), the 12 numbers `cx cy cz ax ay az
+    /// theta sx sy sz e1 e2` (axis-angle orientation, cardinal-points-grasp's form) for a
+    /// posed one.
+    pub fn reply(&self) -> String {
+        let Some(q) = self.orientation else {
+            return self.to_original_reply();
+        };
+        let (axis, angle) = q
+            .axis_angle()
+            .map_or(([0.0, 0.0, 1.0], 0.0), |(a, t)| ([a.x, a.y, a.z], t));
+        let c = self.centre;
+        let [a1, a2, a3] = self.axes;
+        format!(
+            "{} {} {} {} {} {} {angle} {a1} {a2} {a3} {} {}",
+            c.x, c.y, c.z, axis[0], axis[1], axis[2], self.e1, self.e2
+        )
+    }
+
+    /// The superquadric of a [`reply`](Self::reply): 9 numbers (upright, yaw in degrees) or
+    /// 12 (axis-angle; upright when its local z is the root z). `None` for another count or
+    /// a zero rotation axis; the numbers are not otherwise checked.
+    pub fn from_reply(n: &[f64]) -> Option<Self> {
+        match *n {
+            [cx, cy, cz, yaw_deg, a1, a2, a3, e1, e2] => Some(Self::upright(
+                Vector3::new(cx, cy, cz),
+                yaw_deg.to_radians(),
+                [a1, a2, a3],
+                e1,
+                e2,
+            )),
+            [cx, cy, cz, ax, ay, az, theta, a1, a2, a3, e1, e2] => {
+                let axis = Unit::try_new(Vector3::new(ax, ay, az), 1e-12)?;
+                let r = UnitQuaternion::from_axis_angle(&axis, theta);
+                let centre = Vector3::new(cx, cy, cz);
+                Some(if (r * Vector3::z()).z > 1.0 - 1e-9 {
+                    let x = r * Vector3::x();
+                    Self::upright(centre, x.y.atan2(x.x), [a1, a2, a3], e1, e2)
+                } else {
+                    Self::posed(centre, r, [a1, a2, a3], e1, e2)
+                })
+            }
+            _ => None,
+        }
+    }
+
     /// The same shape with the yaw folded into [-pi/4, pi/4): a quarter turn swaps a1
     /// and a2, a half turn changes nothing. Only for upright superquadrics; a posed one is
     /// returned unchanged.

@@ -21,17 +21,17 @@ use crate::cli::BenchGraspArgs;
 use crate::command::demo::{
     Manager, ObjectResult, application, is_ack, read_grasp_reply, read_names, reason, teach,
 };
+use crate::command::quantile::{nearest_rank, sorted};
 use crate::command::run_app::Application;
 use crate::command::sim::{NAMES_FILE, simulate_shipped};
 
 /// The latency target, milliseconds.
 const GOAL_MS: f64 = 100.0;
 
-/// The median and 90th percentile of `v` (sorted in place).
-fn median_p90(v: &mut [f64]) -> (f64, f64) {
-    v.sort_by(f64::total_cmp);
-    let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
-    (at(0.5), at(0.9))
+/// The median and 90th percentile of `v`, nearest rank.
+fn median_p90(v: &[f64]) -> (f64, f64) {
+    let v = sorted(v);
+    (nearest_rank(&v, 0.5), nearest_rank(&v, 0.9))
 }
 
 /// Waits for the next message of `sub`; when it came.
@@ -142,19 +142,19 @@ fn bench(args: &BenchGraspArgs, scratch: &std::path::Path) -> anyhow::Result<Exi
     println!("|---|---|---|");
     let mut summary = serde_json::Map::new();
     for stage in stages {
-        let mut v: Vec<f64> = results
+        let v: Vec<f64> = results
             .iter()
             .filter_map(|r| r.stage_ms.iter().find(|(s, _)| s == stage).map(|(_, t)| *t))
             .collect();
         if v.is_empty() {
             continue;
         }
-        let (m, p) = median_p90(&mut v);
+        let (m, p) = median_p90(&v);
         println!("| {stage} | {m:.1} | {p:.1} |");
         summary.insert(stage.to_owned(), json!({ "median_ms": m, "p90_ms": p }));
     }
-    let mut total: Vec<f64> = results.iter().filter_map(|r| r.total_ms).collect();
-    let (m, p) = median_p90(&mut total);
+    let total: Vec<f64> = results.iter().filter_map(|r| r.total_ms).collect();
+    let (m, p) = median_p90(&total);
     println!("| **capture to grasp** | **{m:.1}** | {p:.1} |");
     println!(
         "median latency {m:.1} ms (target <= {GOAL_MS} ms: {})",

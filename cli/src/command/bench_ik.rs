@@ -37,6 +37,7 @@ use rand::{Rng, SeedableRng};
 use serde_json::json;
 
 use crate::cli::BenchIkArgs;
+use crate::command::quantile::{nearest_rank, sorted};
 
 /// Position tolerance of both solvers, metres.
 const POS_TOL: f64 = 1e-4;
@@ -76,13 +77,10 @@ impl Stats {
 
     /// The `p`-quantile (0-1) of the solve times, nearest rank.
     fn quantile(&self, p: f64) -> f64 {
-        let mut t = self.times_us.clone();
-        t.sort_by(f64::total_cmp);
-        if t.is_empty() {
+        if self.times_us.is_empty() {
             return 0.0;
         }
-        let rank = ((p * t.len() as f64).ceil() as usize).clamp(1, t.len());
-        t[rank - 1]
+        nearest_rank(&sorted(&self.times_us), p)
     }
 
     fn json(&self) -> serde_json::Value {

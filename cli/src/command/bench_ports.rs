@@ -50,6 +50,7 @@ use iolite_ports::{
 use serde_json::json;
 
 use crate::cli::BenchPortsArgs;
+use crate::command::quantile::{nearest_rank, sorted};
 
 /// The frame sizes measured (width, height of each eye); the last one is the JSON line's.
 const SIZES: [(u32, u32); 2] = [(320, 240), (640, 480)];
@@ -1046,12 +1047,9 @@ impl Stats {
         if samples.is_empty() {
             return Self::default();
         }
-        let mut sorted = samples.to_vec();
-        sorted.sort_unstable();
-        let rank = |p: f64| {
-            let r = (p * sorted.len() as f64).ceil() as usize;
-            sorted[r.clamp(1, sorted.len()) - 1] as f64 * 1e-3
-        };
+        let us: Vec<f64> = samples.iter().map(|&ns| ns as f64 * 1e-3).collect();
+        let us = sorted(&us);
+        let rank = |p: f64| nearest_rank(&us, p);
         Self {
             p50: rank(0.50),
             p99: rank(0.99),

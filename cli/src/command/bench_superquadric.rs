@@ -34,6 +34,7 @@ use rand::{Rng, SeedableRng};
 use serde_json::json;
 
 use crate::cli::BenchSuperquadricArgs;
+use crate::command::quantile::{nearest_rank, sorted};
 
 /// The table height of the benchmark scenes.
 const TABLE_Z: f64 = -0.15;
@@ -42,14 +43,10 @@ const FIT_GOAL_MS: f64 = 2.0;
 /// The planning-time target for both arms, milliseconds.
 const PLAN_GOAL_MS: f64 = 10.0;
 
-/// The median and the 99th percentile of `v` (sorted in place).
-fn median_p99(v: &mut [f64]) -> (f64, f64) {
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    v.sort_by(f64::total_cmp);
-    let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
-    (at(0.5), at(0.99))
+/// The median and the 99th percentile of `v`, nearest rank.
+fn median_p99(v: &[f64]) -> (f64, f64) {
+    let v = sorted(v);
+    (nearest_rank(&v, 0.5), nearest_rank(&v, 0.99))
 }
 
 /// A random object of one of four shapes standing on the table within the arms' reach.
@@ -84,10 +81,10 @@ struct FitStats {
 }
 
 impl FitStats {
-    fn summary(&mut self) -> serde_json::Value {
-        let (t50, t99) = median_p99(&mut self.times_ms);
-        let (r50, r99) = median_p99(&mut self.residuals);
-        let (c50, c99) = median_p99(&mut self.centre_errors);
+    fn summary(&self) -> serde_json::Value {
+        let (t50, t99) = median_p99(&self.times_ms);
+        let (r50, r99) = median_p99(&self.residuals);
+        let (c50, c99) = median_p99(&self.centre_errors);
         json!({
             "median_ms": t50, "p99_ms": t99,
             "median_residual_m": r50, "p99_residual_m": r99,
@@ -180,8 +177,8 @@ pub fn run(args: &BenchSuperquadricArgs) -> anyhow::Result<ExitCode> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let (p50, p99) = median_p99(&mut parallel_ms);
-    let (s50, s99) = median_p99(&mut sequential_ms);
+    let (p50, p99) = median_p99(&parallel_ms);
+    let (s50, s99) = median_p99(&sequential_ms);
 
     println!(
         "superquadric fit ({} clouds per size, 1 mm noise, 2% outliers; the fit alone)",

@@ -245,11 +245,7 @@ pub(super) fn is_ack(b: &Bottle) -> bool {
 }
 
 pub(super) fn reason(b: &Bottle) -> String {
-    b.values()[1..]
-        .iter()
-        .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_owned))
-        .collect::<Vec<_>>()
-        .join(" ")
+    iolite_ports::reply_reason(b)
 }
 
 /// Starts the application, teaches the names, grasps every object, stops everything.

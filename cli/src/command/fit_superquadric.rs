@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 
 use anyhow::Context as _;
-use iolite_find_superquadric::{FindSettings, Model, find, reply_text};
+use iolite_find_superquadric::{FindSettings, Model, find};
 use iolite_superquadric::read_cloud_file;
 use serde::Serialize;
 
@@ -70,7 +70,7 @@ pub fn run(args: &FitSuperquadricArgs) -> anyhow::Result<ExitCode> {
         dropped: [r.non_finite, r.below_table, r.outliers, r.sampled_out],
         table_z: found.fit.table_z,
         time_ms: found.fit.elapsed.as_secs_f64() * 1e3,
-        reply: reply_text(&sq),
+        reply: sq.reply(),
     };
     if args.json {
         println!("{}", serde_json::to_string(&out)?);

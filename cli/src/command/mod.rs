@@ -11,6 +11,7 @@ mod ik;
 mod plan_grasp;
 mod port;
 mod process;
+mod quantile;
 mod reachability;
 mod recorded_stereo;
 mod ron_file;

@@ -188,18 +188,21 @@ pub fn run(args: &PlanGraspArgs) -> anyhow::Result<ExitCode> {
     let table = GeometricSegmenter::new(GeometricSettings::default())?
         .fit_table(&xyz, camera)
         .context("no table plane in the cloud")?;
-    let table_z_at = |x: f64, y: f64| {
-        let n = table.normal;
-        (table.offset - n.x * x - n.y * y) / n.z
-    };
+    // NaN (refused by the fit and the planner) for a table too steep to stand on.
+    let table_z_at = |x: f64, y: f64| table.z_at(x, y).unwrap_or(f64::NAN);
 
     // Each blob's points, then its superquadric.
     let blobs = labels.blobs();
     let mut object_points: Vec<Vec<usize>> = vec![Vec::new(); blobs.len()];
+    // The index in `blobs` of each label id.
+    let mut blob_of = [None; 256];
+    for (k, b) in blobs.iter().enumerate() {
+        blob_of[b.id as usize & 0xff] = Some(k);
+    }
     for (i, p) in cloud.iter().enumerate() {
         if let Some((u, v)) = view.pixel([p.x, p.y, p.z])
             && let Some(l) = labels.get(u, v)
-            && let Some(k) = blobs.iter().position(|b| b.id == u32::from(l))
+            && let Some(k) = blob_of[usize::from(l)]
         {
             object_points[k].push(i);
         }

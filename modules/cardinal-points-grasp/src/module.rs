@@ -156,9 +156,7 @@ impl GraspModule {
                 "obstacles" => ack([Value::List(
                     self.obstacles
                         .iter()
-                        .map(|o| {
-                            Value::List(Bottle::parse(&o.to_original_reply()).unwrap_or_default())
-                        })
+                        .map(|o| Value::List(Bottle::parse(&o.reply()).unwrap_or_default()))
                         .collect(),
                 )]),
                 other => return Err(format!("get: unknown key {other:?} (table, w, obstacles)")),

@@ -23,7 +23,6 @@
 use iolite_grasp::Hand;
 use iolite_ports::{Bottle, Value};
 use iolite_superquadric::Superquadric;
-use nalgebra::{Unit, UnitQuaternion, Vector3};
 
 /// Which hands a request plans for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -96,36 +95,10 @@ pub fn superquadric_from_wire(values: &[Value]) -> Result<Superquadric, String> 
         "a superquadric is 9 finite numbers (cx cy cz yaw_deg sx sy sz e1 e2) or 12 \
          (cx cy cz ax ay az theta sx sy sz e1 e2)",
     )?;
-    let sq = match n[..] {
-        [cx, cy, cz, yaw_deg, sx, sy, sz, e1, e2] => Superquadric::upright(
-            Vector3::new(cx, cy, cz),
-            yaw_deg.to_radians(),
-            [sx, sy, sz],
-            e1,
-            e2,
-        ),
-        [cx, cy, cz, ax, ay, az, theta, sx, sy, sz, e1, e2] => {
-            let axis = Vector3::new(ax, ay, az);
-            if axis.norm() < 1e-12 {
-                return Err("the superquadric's rotation axis is zero".into());
-            }
-            let r = UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), theta);
-            let z = r * Vector3::z();
-            let centre = Vector3::new(cx, cy, cz);
-            if z.z > 1.0 - 1e-9 {
-                let x = r * Vector3::x();
-                Superquadric::upright(centre, x.y.atan2(x.x), [sx, sy, sz], e1, e2)
-            } else {
-                Superquadric::posed(centre, r, [sx, sy, sz], e1, e2)
-            }
-        }
-        _ => {
-            return Err(format!(
-                "a superquadric is 9 or 12 numbers, got {}",
-                n.len()
-            ));
-        }
-    };
+    let sq = Superquadric::from_reply(&n).ok_or_else(|| match n.len() {
+        9 | 12 => "the superquadric's rotation axis is zero".to_owned(),
+        k => format!("a superquadric is 9 or 12 numbers, got {k}"),
+    })?;
     if sq.axes.iter().any(|a| *a <= 0.0) || sq.e1 <= 0.0 || sq.e2 <= 0.0 {
         return Err("the superquadric's sizes and exponents must be positive".into());
     }

@@ -1,8 +1,8 @@
 //! Pre-processing and fit, as find-superquadric runs them on one cloud.
 
 use iolite_superquadric::{
-    Fit, FitError, FitOptions, PreprocessError, PreprocessOptions, PreprocessReport, Superquadric,
-    fit_posed, fit_upright, preprocess,
+    Fit, FitError, FitOptions, PreprocessError, PreprocessOptions, PreprocessReport, fit_posed,
+    fit_upright, preprocess,
 };
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
@@ -54,26 +54,6 @@ pub enum FindError {
     /// The table height given is not a number.
     #[error("the table height is not finite")]
     Table,
-}
-
-/// The reply text of `sq`: find-superquadric's `cx cy cz yaw_deg sx sy sz e1 e2` for an
-/// upright one, the 12 numbers `cx cy cz ax ay az theta sx sy sz e1 e2` (axis-angle, the form
-/// cardinal-points-grasp also reads) for a posed one.
-pub fn reply_text(sq: &Superquadric) -> String {
-    match sq.orientation {
-        None => sq.to_original_reply(),
-        Some(q) => {
-            let (axis, angle) = q
-                .axis_angle()
-                .map_or(([0.0, 0.0, 1.0], 0.0), |(a, t)| ([a.x, a.y, a.z], t));
-            let c = sq.centre;
-            let [a1, a2, a3] = sq.axes;
-            format!(
-                "{} {} {} {} {} {} {angle} {a1} {a2} {a3} {} {}",
-                c.x, c.y, c.z, axis[0], axis[1], axis[2], sq.e1, sq.e2
-            )
-        }
-    }
 }
 
 /// Pre-processes `points` (root frame, metres) and fits the superquadric of
@@ -155,8 +135,8 @@ mod tests {
         let sq = found.fit.superquadric;
         assert!((sq.centre - truth.centre).norm() < 0.01, "{sq:?}");
         assert!(sq.orientation.is_some());
-        let reply = reply_text(&sq);
+        let reply = sq.reply();
         assert_eq!(reply.split_whitespace().count(), 12, "{reply}");
-        assert_eq!(reply_text(&upright).split_whitespace().count(), 9);
+        assert_eq!(upright.reply().split_whitespace().count(), 9);
     }
 }

@@ -9,5 +9,5 @@
 pub mod find;
 pub mod module;
 
-pub use find::{FindError, FindSettings, Found, Model, find, reply_text};
+pub use find::{FindError, FindSettings, Found, Model, find};
 pub use module::{FindSuperquadricModule, FindSuperquadricSettings};

@@ -29,7 +29,7 @@ use iolite_superquadric::{Dbscan, read_cloud_file};
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
-use crate::find::{FindSettings, Found, find, reply_text};
+use crate::find::{FindSettings, Found, find};
 
 /// The module's settings.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -100,13 +100,13 @@ impl FindSuperquadricModule {
             points.len(),
             found.fit.rms_radial_distance * 1e3,
             found.fit.elapsed.as_secs_f64() * 1e3,
-            reply_text(&found.fit.superquadric)
+            found.fit.superquadric.reply()
         );
         Ok(self.last.insert(found))
     }
 
     fn reply_fit(&mut self, points: Result<Vec<Point3<f64>>, String>, table: Option<f64>) -> Reply {
-        match points.and_then(|p| self.fit(&p, table).map(|f| reply_text(&f.fit.superquadric))) {
+        match points.and_then(|p| self.fit(&p, table).map(|f| f.fit.superquadric.reply())) {
             Ok(text) => Reply::Send(Bottle::parse(&text).unwrap_or_default()),
             Err(reason) => nack(reason),
         }
@@ -223,7 +223,7 @@ impl Module for FindSuperquadricModule {
         for (envelope, points) in clouds {
             match self.fit(&points, None) {
                 Ok(found) => {
-                    let text = reply_text(&found.fit.superquadric);
+                    let text = found.fit.superquadric.reply();
                     self.out
                         .publish(BottleHeader { envelope }, text.as_bytes())?;
                 }

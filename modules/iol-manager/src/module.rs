@@ -25,7 +25,7 @@ use iolite_ports::{
 use iolite_robots::math::pose_from_wire;
 use iolite_segmentation::{GeometricSegmenter, GeometricSettings, Plane, packed_rgb};
 use iolite_superquadric::Superquadric;
-use nalgebra::{Unit, UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::classifier::{Classifier, Features};
@@ -112,39 +112,8 @@ fn reply_numbers(b: &Bottle) -> Option<Vec<f64>> {
 }
 
 fn is_nack(b: &Bottle) -> Option<String> {
-    match b.values() {
-        [Value::Vocab(v), rest @ ..] if *v == Vocab::NACK => Some(
-            rest.iter()
-                .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_owned))
-                .collect::<Vec<_>>()
-                .join(" "),
-        ),
-        _ => None,
-    }
-}
-
-/// A superquadric from find-superquadric's 9 or 12 numbers.
-fn superquadric_from(n: &[f64]) -> Option<Superquadric> {
-    match *n {
-        [cx, cy, cz, yaw_deg, a1, a2, a3, e1, e2] => Some(Superquadric::upright(
-            Vector3::new(cx, cy, cz),
-            yaw_deg.to_radians(),
-            [a1, a2, a3],
-            e1,
-            e2,
-        )),
-        [cx, cy, cz, ax, ay, az, theta, a1, a2, a3, e1, e2] => {
-            let axis = Unit::try_new(Vector3::new(ax, ay, az), 1e-12)?;
-            Some(Superquadric::posed(
-                Vector3::new(cx, cy, cz),
-                UnitQuaternion::from_axis_angle(&axis, theta),
-                [a1, a2, a3],
-                e1,
-                e2,
-            ))
-        }
-        _ => None,
-    }
+    matches!(b.values().first(), Some(Value::Vocab(v)) if *v == Vocab::NACK)
+        .then(|| iolite_ports::reply_reason(b))
 }
 
 /// One candidate of `get_ranked_grasps`: `(hand approach step cost c_ori c_width pos_err
@@ -307,9 +276,7 @@ impl ManagerModule {
                 .and_then(|mut g| g.fit_table(&points, camera));
             *cache = Some((seq, plane));
         }
-        let plane = cache.as_ref().and_then(|(_, p)| *p)?;
-        let n = plane.normal;
-        (n.z.abs() > 0.5).then(|| (plane.offset - n.x * x - n.y * y) / n.z)
+        cache.as_ref().and_then(|(_, p)| *p)?.z_at(x, y)
     }
 
     /// The blob of the current frame named `name`: the one nearest its examples.
@@ -404,7 +371,7 @@ impl ManagerModule {
             .ask(ctx, &self.settings.superquadric_rpc, &request)
             .map_err(|e| format!("superquadric: {e}"))?;
         let numbers = reply_numbers(&reply).unwrap_or_default();
-        let sq = superquadric_from(&numbers)
+        let sq = Superquadric::from_reply(&numbers)
             .ok_or_else(|| format!("superquadric: unexpected reply ({reply})"))?;
         let t_sq = start.elapsed();
         let hand_word = hand.map_or("any", Hand::word);
@@ -610,9 +577,11 @@ impl ManagerModule {
                     Value::keyed("ik_ori_err", o.ik_ori_err),
                     Value::List(Bottle::new().with("frame").with(o.seq as i64).with(o.stamp)),
                     Value::List(ms),
-                    Value::List(Bottle::new().with("superquadric").with(Value::List(
-                        Bottle::parse(&sq.to_original_reply()).unwrap_or_default(),
-                    ))),
+                    Value::List(
+                        Bottle::new()
+                            .with("superquadric")
+                            .with(Value::List(Bottle::parse(&sq.reply()).unwrap_or_default())),
+                    ),
                 ]))
             }
             "forget" => {
