@@ -6,6 +6,7 @@
 //! puts `data-player`, `gaze-ctrl`, ... beside this test binary.
 
 mod util;
+mod yarp_network;
 
 mod cartesian_solver;
 mod demo;
@@ -21,3 +22,4 @@ mod segmentation;
 mod sfm;
 mod sim_recordings;
 mod superquadric_grasp;
+mod yarp_bridge;

@@ -359,6 +359,9 @@ pub enum BenchCommand {
     /// Latency from a stereo frame's capture to the ranked grasp of one object, per stage,
     /// through the demo's modules.
     Grasp(BenchGraspArgs),
+    /// Image latency through yarp-bridge (a YARP port republished as an iolite port) against
+    /// YARP to YARP, with a real YARP install and its own name server.
+    Yarp(BenchYarpArgs),
 }
 
 /// `iolite bench grasp`
@@ -373,6 +376,30 @@ pub struct BenchGraspArgs {
     /// The segmentation module.
     #[arg(long, value_enum, default_value = "mask")]
     pub segmentation: SegmentationMethod,
+}
+
+/// `iolite bench yarp`
+#[derive(Debug, Args)]
+pub struct BenchYarpArgs {
+    /// A YARP install prefix (with bin/, lib/ and include/) or a YARP tarball (.tar.gz)
+    /// holding one (default: ../shared/tools/yarp/yarp-3.12.3-fake-robot.tar.gz).
+    #[arg(long)]
+    pub yarp: Option<PathBuf>,
+    /// The YARP release of that install (3 or 4), for the bridge's Bottle tags.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(3..=4))]
+    pub yarp_version: u8,
+    /// Image size, WIDTHxHEIGHT (RGB).
+    #[arg(long, default_value = "640x480")]
+    pub size: String,
+    /// Images sent per run (the first 10 are not measured).
+    #[arg(long, default_value_t = 300)]
+    pub frames: usize,
+    /// Send rate, images per second.
+    #[arg(long, default_value_t = 30.0)]
+    pub rate: f64,
+    /// Print only the JSON summary line.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `iolite bench superquadric`

@@ -4,6 +4,7 @@ pub mod bench_grasp;
 pub mod bench_ik;
 pub mod bench_ports;
 pub mod bench_superquadric;
+pub mod bench_yarp;
 pub mod demo;
 mod eval_seg;
 mod fit_superquadric;
@@ -42,5 +43,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench(BenchCommand::Ik(args)) => bench_ik::run(&args),
         Command::Bench(BenchCommand::Superquadric(args)) => bench_superquadric::run(&args),
         Command::Bench(BenchCommand::Grasp(args)) => bench_grasp::run(&args),
+        Command::Bench(BenchCommand::Yarp(args)) => bench_yarp::run(&args),
     }
 }

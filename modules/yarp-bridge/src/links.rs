@@ -1,0 +1,510 @@
+//! The bridge's links, one thread each: a YARP output imported as an iolite port, an iolite
+//! port exported as a YARP output, and RPC both ways. Every link keeps trying to (re)connect
+//! while the bridge runs, so a robot's port or the name server may go away and come back.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use iolite_ports::{
+    Blobs, Bottle, BottleText, Cloud, Context, Domain, Envelope, Image, Joints, MessageKind,
+    ModuleName, PortRole, Publisher, RpcClient, RpcServer, Subscriber, Value, nack,
+};
+use iolite_yarp::{
+    Content, Delivery, InputPort, NameServer, OutputPort, RpcServerPort, YarpError, YarpVersion,
+};
+
+use crate::convert::{self, WireMessage};
+
+/// How often a link retries what failed (connecting, registering).
+pub const RETRY: Duration = Duration::from_secs(1);
+
+/// How long a link's loop waits for data before checking its connections.
+const POLL: Duration = Duration::from_millis(100);
+
+/// How long an RPC through the bridge may take.
+const RPC_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// What a link reports about itself.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LinkState {
+    /// The link is connected at both ends.
+    pub connected: bool,
+    /// Messages (or calls) passed.
+    pub messages: u64,
+    /// The last failure, if the link is not connected.
+    pub problem: Option<String>,
+}
+
+/// What every link needs.
+#[derive(Debug, Clone)]
+pub struct LinkEnv {
+    /// The iolite domain.
+    pub domain: Domain,
+    /// The YARP name server.
+    pub ns: NameServer,
+    /// The YARP release's Bottle tags.
+    pub version: YarpVersion,
+    /// The bridge's name (prefix of its own YARP ports).
+    pub module: String,
+}
+
+/// One running link.
+#[derive(Debug)]
+pub struct Link {
+    /// `import /icub/cam/left`, `export /SFM/disp:o`, ...
+    pub label: String,
+    state: Arc<Mutex<LinkState>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+/// A link's view of its own state and stop flag.
+#[derive(Debug, Clone)]
+pub struct LinkHandle {
+    label: String,
+    state: Arc<Mutex<LinkState>>,
+    stop: Arc<AtomicBool>,
+}
+
+impl LinkHandle {
+    /// True once the bridge asked the link to stop.
+    pub fn stopping(&self) -> bool {
+        self.stop.load(Ordering::Acquire)
+    }
+
+    /// Records a failure (logged when it differs from the last one).
+    pub fn problem(&self, why: impl std::fmt::Display) {
+        let why = why.to_string();
+        let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
+        if s.problem.as_deref() != Some(&why) {
+            log::warn!("{}: {why}", self.label);
+        }
+        s.connected = false;
+        s.problem = Some(why);
+    }
+
+    /// Records that the link is connected.
+    pub fn connected(&self) {
+        let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
+        if !s.connected {
+            log::info!("{}: connected", self.label);
+        }
+        s.connected = true;
+        s.problem = None;
+    }
+
+    /// Counts one message passed.
+    pub fn passed(&self) {
+        self.state
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .messages += 1;
+    }
+
+    /// Sleeps up to `d`, returning early when the link is stopping.
+    pub fn pause(&self, d: Duration) {
+        let end = Instant::now() + d;
+        while !self.stopping() && Instant::now() < end {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Retries `open` every [`RETRY`] until it succeeds or the link stops.
+    pub fn retry<T>(&self, mut open: impl FnMut() -> Result<T, String>) -> Option<T> {
+        while !self.stopping() {
+            match open() {
+                Ok(t) => return Some(t),
+                Err(e) => self.problem(e),
+            }
+            self.pause(RETRY);
+        }
+        None
+    }
+}
+
+impl Link {
+    /// Starts `run` on a thread of its own.
+    pub fn spawn(
+        label: String,
+        run: impl FnOnce(LinkHandle) + Send + 'static,
+    ) -> std::io::Result<Self> {
+        let handle = LinkHandle {
+            label: label.clone(),
+            state: Arc::default(),
+            stop: Arc::default(),
+        };
+        let (state, stop) = (handle.state.clone(), handle.stop.clone());
+        let thread = std::thread::Builder::new()
+            .name(label.clone())
+            .spawn(move || run(handle))?;
+        Ok(Self {
+            label,
+            state,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// The link's state now.
+    pub fn state(&self) -> LinkState {
+        self.state
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
+    }
+
+    /// True when the link's thread ended on its own (it gave up).
+    pub fn finished(&self) -> bool {
+        self.thread.as_ref().is_none_or(JoinHandle::is_finished)
+    }
+}
+
+impl Drop for Link {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// A context (iceoryx2 node) of the link's own.
+pub fn context(env: &LinkEnv, label: &str) -> Result<Context, String> {
+    let name = ModuleName::new(&format!("{}/{label}", env.module)).map_err(|e| e.to_string())?;
+    Context::new(name, env.domain.clone()).map_err(|e| e.to_string())
+}
+
+/// An iolite writer of whichever kind the first message had.
+enum Republisher {
+    Image(Publisher<Image>),
+    Joints(Publisher<Joints>),
+    Text(Publisher<BottleText>),
+}
+
+impl Republisher {
+    fn open(ctx: &Context, name: &str, content: &Content) -> Result<Self, String> {
+        let e = |e: iolite_ports::PortError| e.to_string();
+        Ok(match convert::kind_of(content) {
+            MessageKind::Image => {
+                let len = match content {
+                    Content::Image(i) => i.pixels.len(),
+                    Content::Bottle(_) => 1,
+                };
+                Self::Image(
+                    ctx.publisher::<Image>(name)
+                        .map_err(e)?
+                        .initial_len(len)
+                        .create()
+                        .map_err(e)?,
+                )
+            }
+            MessageKind::Joints => Self::Joints(ctx.open_publisher::<Joints>(name).map_err(e)?),
+            _ => Self::Text(ctx.open_publisher::<BottleText>(name).map_err(e)?),
+        })
+    }
+
+    fn publish(&self, d: Delivery) -> Result<(), String> {
+        let envelope = d.envelope.unwrap_or_default();
+        let sent = match (self, &d.content) {
+            (Self::Image(p), Content::Image(image)) => {
+                p.publish(convert::image_header(image, envelope), &image.pixels)
+            }
+            (Self::Joints(p), Content::Bottle(items))
+                if convert::kind_of(&d.content) == MessageKind::Joints =>
+            {
+                let (h, values) = convert::joints(items, envelope);
+                p.publish(h, &values)
+            }
+            (Self::Text(p), Content::Bottle(items)) => {
+                let (h, text) = convert::bottle_text(items, envelope);
+                p.publish(h, text.as_bytes())
+            }
+            _ => {
+                return Err(format!(
+                    "{} sent a message of another kind than its first; dropped",
+                    d.sender
+                ));
+            }
+        };
+        sent.map(drop).map_err(|e| e.to_string())
+    }
+}
+
+/// Imports the YARP output port `source` as the iolite port of the same name.
+pub fn import(env: LinkEnv, source: String, link: LinkHandle) {
+    let yarp_name = format!("{}{source}", env.module);
+    let Some(ctx) = link.retry(|| context(&env, "import")) else {
+        return;
+    };
+    let Some(input) = link
+        .retry(|| InputPort::open(&env.ns, &yarp_name, env.version, 4).map_err(|e| e.to_string()))
+    else {
+        return;
+    };
+    let mut out: Option<Republisher> = None;
+    let mut checked = Instant::now() - RETRY;
+    while !link.stopping() {
+        if checked.elapsed() >= RETRY {
+            checked = Instant::now();
+            keep_importing(&input, &source, &link);
+        }
+        let Some(d) = input.receive(POLL) else {
+            continue;
+        };
+        if out.is_none() {
+            match Republisher::open(&ctx, &source, &d.content) {
+                Ok(p) => out = Some(p),
+                Err(e) => {
+                    link.problem(format!("cannot open the iolite port {source}: {e}"));
+                    continue;
+                }
+            }
+        }
+        match out.as_ref().map(|p| p.publish(d)) {
+            Some(Ok(())) => link.passed(),
+            Some(Err(e)) => log::warn!("{source}: {e}"),
+            None => {}
+        }
+    }
+}
+
+/// Reconnects an import whose source is not sending, and re-registers its port.
+fn keep_importing(input: &InputPort, source: &str, link: &LinkHandle) {
+    if let Err(e) = input.ensure_registered() {
+        link.problem(format!("name server: {e}"));
+        return;
+    }
+    if input.senders().iter().any(|s| s == source) {
+        link.connected();
+        return;
+    }
+    match input.connect_from(source) {
+        Ok(()) => link.connected(),
+        Err(YarpError::UnknownPort(_)) => link.problem(format!(
+            "waiting for {source} to appear on the YARP network"
+        )),
+        Err(e) => link.problem(format!("cannot connect from {source}: {e}")),
+    }
+}
+
+/// An iolite reader of whichever kind the port has.
+enum Reader {
+    Image(Subscriber<Image>),
+    Joints(Subscriber<Joints>),
+    Text(Subscriber<BottleText>),
+    Blobs(Subscriber<Blobs>),
+    Cloud(Subscriber<Cloud>),
+}
+
+impl Reader {
+    fn open(ctx: &Context, name: &str) -> Result<Self, String> {
+        let found = ctx
+            .domain()
+            .find_port(name)
+            .map_err(|e| e.to_string())?
+            .ok_or_else(|| format!("waiting for the iolite port {name} to open"))?;
+        let e = |e: iolite_ports::PortError| e.to_string();
+        Ok(match found.role {
+            PortRole::Stream(MessageKind::Image) => {
+                Self::Image(ctx.open_subscriber(name).map_err(e)?)
+            }
+            PortRole::Stream(MessageKind::Joints) => {
+                Self::Joints(ctx.open_subscriber(name).map_err(e)?)
+            }
+            PortRole::Stream(MessageKind::Bottle) => {
+                Self::Text(ctx.open_subscriber(name).map_err(e)?)
+            }
+            PortRole::Stream(MessageKind::Blobs) => {
+                Self::Blobs(ctx.open_subscriber(name).map_err(e)?)
+            }
+            PortRole::Stream(MessageKind::Cloud) => {
+                Self::Cloud(ctx.open_subscriber(name).map_err(e)?)
+            }
+            other => {
+                return Err(format!(
+                    "{name} is a {other:?} port, which YARP has no form for (export its images instead)"
+                ));
+            }
+        })
+    }
+
+    /// Waits for the next message and encodes it; `None` on timeout.
+    fn next(
+        &self,
+        version: YarpVersion,
+        out: &mut WireMessage,
+    ) -> Result<Option<Envelope>, String> {
+        fn take<M: iolite_ports::Message>(
+            s: &Subscriber<M>,
+            encode: impl FnOnce(&iolite_ports::Received<M>) -> Result<(), String>,
+        ) -> Result<Option<Envelope>, String> {
+            match s.receive(Some(POLL)).map_err(|e| e.to_string())? {
+                Some(m) => encode(&m).map(|()| Some(m.envelope())),
+                None => Ok(None),
+            }
+        }
+        match self {
+            Self::Image(s) => take(s, |m| convert::encode_iolite_image(m, version, out)),
+            Self::Joints(s) => take(s, |m| {
+                convert::encode_joints(m, version, out);
+                Ok(())
+            }),
+            Self::Text(s) => take(s, |m| convert::encode_text(m, version, out)),
+            Self::Blobs(s) => take(s, |m| {
+                convert::encode_blobs(m, version, out);
+                Ok(())
+            }),
+            Self::Cloud(s) => take(s, |m| {
+                convert::encode_cloud(m, version, out);
+                Ok(())
+            }),
+        }
+    }
+}
+
+/// Offers the iolite port `name` as a YARP output port of the same name.
+pub fn export(env: LinkEnv, name: String, link: LinkHandle) {
+    let Some(ctx) = link.retry(|| context(&env, "export")) else {
+        return;
+    };
+    let Some(output) =
+        link.retry(|| OutputPort::open(&env.ns, &name, env.version).map_err(|e| e.to_string()))
+    else {
+        return;
+    };
+    let Some(reader) = link.retry(|| Reader::open(&ctx, &name)) else {
+        return;
+    };
+    link.connected();
+    let mut wire = WireMessage::default();
+    let mut checked = Instant::now();
+    while !link.stopping() {
+        if checked.elapsed() >= RETRY {
+            checked = Instant::now();
+            if let Err(e) = output.ensure_registered() {
+                link.problem(format!("name server: {e}"));
+            } else {
+                link.connected();
+            }
+        }
+        match reader.next(env.version, &mut wire) {
+            Ok(Some(envelope)) => {
+                if output.write(&wire.blocks(), Some(envelope)) > 0 {
+                    link.passed();
+                }
+            }
+            Ok(None) => {}
+            Err(e) => log::warn!("{name}: message not exported: {e}"),
+        }
+    }
+}
+
+type Call = (Bottle, mpsc::Sender<Bottle>);
+
+/// Serves the iolite RPC port `name` as a YARP RPC port of the same name.
+pub fn rpc_export(env: LinkEnv, name: String, link: LinkHandle) {
+    let Some(ctx) = link.retry(|| context(&env, "rpc-export")) else {
+        return;
+    };
+    let (calls, queue) = mpsc::channel::<Call>();
+    let calls = Mutex::new(calls);
+    let handler: iolite_yarp::RpcHandler = Arc::new(move |request| {
+        let (tx, rx) = mpsc::channel();
+        let sent = calls
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .send((request, tx));
+        match sent.ok().and_then(|()| rx.recv_timeout(RPC_TIMEOUT).ok()) {
+            Some(reply) => reply,
+            None => nack("the bridge did not answer in time"),
+        }
+    });
+    let Some(server) = link.retry(|| {
+        RpcServerPort::open(&env.ns, &name, env.version, handler.clone()).map_err(|e| e.to_string())
+    }) else {
+        return;
+    };
+    let mut client: Option<RpcClient> = None;
+    let mut checked = Instant::now() - RETRY;
+    while !link.stopping() {
+        if checked.elapsed() >= RETRY {
+            checked = Instant::now();
+            if let Err(e) = server.ensure_registered() {
+                link.problem(format!("name server: {e}"));
+            }
+            if client.is_none() {
+                match iolite_ports::PortName::new(&name)
+                    .map_err(|e| e.to_string())
+                    .and_then(|n| RpcClient::open(ctx.node(), n).map_err(|e| e.to_string()))
+                {
+                    Ok(c) => {
+                        client = Some(c);
+                        link.connected();
+                    }
+                    Err(e) => link.problem(format!("waiting for the iolite RPC port {name}: {e}")),
+                }
+            }
+        }
+        let Ok((request, answer)) = queue.recv_timeout(POLL) else {
+            continue;
+        };
+        let reply = match &client {
+            Some(c) => c.call(&request, RPC_TIMEOUT).unwrap_or_else(|e| {
+                client = None;
+                nack(&format!("{name} is unavailable: {e}"))
+            }),
+            None => nack(&format!("{name} is unavailable")),
+        };
+        link.passed();
+        let _ = answer.send(reply);
+    }
+}
+
+/// Makes the YARP RPC server `name` callable as the iolite RPC port of the same name.
+pub fn rpc_import(env: LinkEnv, name: String, link: LinkHandle) {
+    let Some(ctx) = link.retry(|| context(&env, "rpc-import")) else {
+        return;
+    };
+    let Some(server) = link.retry(|| {
+        iolite_ports::PortName::new(&name)
+            .map_err(|e| e.to_string())
+            .and_then(|n| RpcServer::create(ctx.node(), n).map_err(|e| e.to_string()))
+    }) else {
+        return;
+    };
+    let from = format!("{}{name}", env.module);
+    let mut client = iolite_yarp::RpcClient::new(&env.ns, &name, &from, env.version);
+    link.connected();
+    while !link.stopping() {
+        let served = server.serve_for(POLL, |request| match client.call(request) {
+            Ok(reply) => reply,
+            Err(e) => nack(&format!("the YARP port {name}: {e}")),
+        });
+        match served {
+            Ok(n) => {
+                for _ in 0..n {
+                    link.passed();
+                }
+            }
+            Err(e) => link.problem(e),
+        }
+    }
+}
+
+/// The text of a link's state for the bridge's `status` reply.
+pub fn describe(link: &Link) -> Value {
+    let s = link.state();
+    let mut b = Bottle::new()
+        .with(Value::String(link.label.clone()))
+        .with(Value::String(
+            if s.connected { "connected" } else { "waiting" }.into(),
+        ))
+        .with(Value::Int(s.messages as i64));
+    if let Some(p) = s.problem {
+        b.push(Value::String(p));
+    }
+    Value::List(b)
+}
