@@ -304,22 +304,27 @@ fn images_both_ways(release: Release) {
         let reader = yarp(&net, &["read", "/r", "/t/img:o"]);
         let pixels = test_image(w, h);
         let mut line = None;
-        eventually("an exported image reaches yarp read", WAIT, || {
-            let info = ImageInfo::packed(w, h, PixelFormat::Rgb8, now_stamp());
-            out.publish(
-                ImageHeader::new(
-                    Envelope {
-                        seq: 1,
-                        stamp: info.stamp,
-                    },
-                    info,
-                ),
-                &pixels,
-            )
-            .unwrap();
-            line = reader.next_data_line(Duration::from_millis(500));
-            line.is_some()
-        });
+        // yarp read prints a 640x480 image as a 3.5 MB line: slow on a loaded machine.
+        eventually(
+            "an exported image reaches yarp read",
+            Duration::from_secs(60),
+            || {
+                let info = ImageInfo::packed(w, h, PixelFormat::Rgb8, now_stamp());
+                out.publish(
+                    ImageHeader::new(
+                        Envelope {
+                            seq: 1,
+                            stamp: info.stamp,
+                        },
+                        info,
+                    ),
+                    &pixels,
+                )
+                .unwrap();
+                line = reader.next_data_line(Duration::from_secs(3));
+                line.is_some()
+            },
+        );
         let (header, printed) = printed_pixels(&line.unwrap());
         assert_eq!(header[0], 3, "depth");
         assert_eq!((header[3], header[4]), (i64::from(w), i64::from(h)));
@@ -363,7 +368,8 @@ fn the_fake_robots_cameras_and_encoders_drive_sfm() {
         Release::V3,
         r#"stereo: Some((left: "/icub/cam/left", right: "/icub/cam/right", max_pair_dt: 0.05))"#,
     );
-    let _sfm = Proc::start("sfm", &d, &[]);
+    // The fake cameras are not synchronised (a real iCub's are): pairs up to 50 ms apart.
+    let _sfm = Proc::start("sfm", &d, &["--max_pair_dt", "0.05"]);
     let mut c = net.command("yarp");
     c.args(["rpc", "/icub/head/rpc:i"]);
     let mut head = YarpProc::start(c);

@@ -108,6 +108,18 @@ fn io_err(what: &str, peer: &str) -> impl FnOnce(std::io::Error) -> YarpError + 
     }
 }
 
+/// Connects to `addr` with `timeout` for the connection and every read and write.
+fn dial(addr: SocketAddr, timeout: Duration) -> Result<(TcpStream, String), YarpError> {
+    let peer = addr.to_string();
+    let stream = TcpStream::connect_timeout(&addr, timeout)
+        .map_err(|e| YarpError::io(format!("cannot connect to {addr}"), e))?;
+    stream
+        .set_read_timeout(Some(timeout))
+        .and_then(|()| stream.set_write_timeout(Some(timeout)))
+        .map_err(io_err("socket", &peer))?;
+    Ok((stream, peer))
+}
+
 fn control(number: i32) -> [u8; 8] {
     let n = number.to_le_bytes();
     [b'Y', b'A', n[0], n[1], n[2], n[3], b'R', b'P']
@@ -169,15 +181,7 @@ impl Connection {
     /// [`YarpError::Io`] when the port cannot be reached within `timeout`;
     /// [`YarpError::Protocol`] when it does not answer as a YARP port.
     pub fn open(addr: SocketAddr, from: &str, timeout: Duration) -> Result<Self, YarpError> {
-        let peer = addr.to_string();
-        let stream = TcpStream::connect_timeout(&addr, timeout)
-            .map_err(|e| YarpError::io(format!("cannot connect to {addr}"), e))?;
-        stream
-            .set_read_timeout(Some(timeout))
-            .map_err(io_err("socket", &peer))?;
-        stream
-            .set_write_timeout(Some(timeout))
-            .map_err(io_err("socket", &peer))?;
+        let (stream, peer) = dial(addr, timeout)?;
         let mut c = Self::new(stream, Framing::Binary { acks: true }, peer.clone())?;
         let mut hello = Vec::with_capacity(16 + from.len());
         hello.extend_from_slice(&control(CARRIER_BASE + TCP_SPECIFIER + ACK_FLAG));
@@ -643,15 +647,7 @@ impl Connection {
     /// [`YarpError::Io`] when the port cannot be reached; [`YarpError::Protocol`] when it
     /// does not welcome the connection.
     pub fn open_admin(addr: SocketAddr, timeout: Duration) -> Result<Self, YarpError> {
-        let peer = addr.to_string();
-        let stream = TcpStream::connect_timeout(&addr, timeout)
-            .map_err(|e| YarpError::io(format!("cannot connect to {addr}"), e))?;
-        stream
-            .set_read_timeout(Some(timeout))
-            .map_err(io_err("socket", &peer))?;
-        stream
-            .set_write_timeout(Some(timeout))
-            .map_err(io_err("socket", &peer))?;
+        let (stream, peer) = dial(addr, timeout)?;
         let mut c = Self::new(stream, Framing::Text { acks: true }, peer)?;
         c.write_raw(b"CONNACK admin\r\n")?;
         let welcome = c.read_line()?;

@@ -27,6 +27,9 @@ use crate::links::{self, Link, LinkEnv};
 use crate::motion::{self, MotionSettings};
 use crate::stereo::{self, StereoImport};
 
+/// What a link of one kind runs: its environment, its port, its handle.
+type LinkMain = fn(LinkEnv, String, links::LinkHandle);
+
 /// The module's settings.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -128,33 +131,17 @@ impl Module for BridgeModule {
             );
             Ok(())
         };
-        for p in &s.import {
-            let (env, p) = (env.clone(), p.clone());
-            start(
-                format!("import {p}"),
-                Box::new(move |h| links::import(env, p, h)),
-            )?;
-        }
-        for p in &s.export {
-            let (env, p) = (env.clone(), p.clone());
-            start(
-                format!("export {p}"),
-                Box::new(move |h| links::export(env, p, h)),
-            )?;
-        }
-        for p in &s.rpc_import {
-            let (env, p) = (env.clone(), p.clone());
-            start(
-                format!("rpc_import {p}"),
-                Box::new(move |h| links::rpc_import(env, p, h)),
-            )?;
-        }
-        for p in &s.rpc_export {
-            let (env, p) = (env.clone(), p.clone());
-            start(
-                format!("rpc_export {p}"),
-                Box::new(move |h| links::rpc_export(env, p, h)),
-            )?;
+        let kinds: [(&str, &[String], LinkMain); 4] = [
+            ("import", &s.import, links::import),
+            ("export", &s.export, links::export),
+            ("rpc_import", &s.rpc_import, links::rpc_import),
+            ("rpc_export", &s.rpc_export, links::rpc_export),
+        ];
+        for (kind, ports, run) in kinds {
+            for p in ports {
+                let (env, p) = (env.clone(), p.clone());
+                start(format!("{kind} {p}"), Box::new(move |h| run(env, p, h)))?;
+            }
         }
         if let Some(st) = s.stereo.clone() {
             let env = env.clone();
