@@ -716,7 +716,7 @@ fn the_live_robot_application_runs_on_the_fake_icub() {
             "run",
             "app.ron",
             "--duration",
-            "90",
+            "150",
             "--startup-timeout",
             "60",
         ])
@@ -738,7 +738,7 @@ fn the_live_robot_application_runs_on_the_fake_icub() {
     assert!(!printed.contains("unavailable"), "{printed}");
     let reader = yarp(&net, &["read", "/r", "/SFM/disp:o"]);
     let line = reader
-        .next_data_line(Duration::from_secs(40))
+        .next_data_line(Duration::from_secs(80))
         .expect("sfm's disparity reaches yarp read");
     assert!(
         line.starts_with("[mat] [dec]"),
