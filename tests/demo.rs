@@ -10,31 +10,20 @@ use std::time::{Duration, Instant};
 use iolite_grasp::{Hand, HandGeometry};
 use iolite_robots::math::pose_from_wire;
 
-use crate::util::{Proc, bin, domain, files_under, rpc, wait_for_port};
+use crate::util::{Proc, bin, domain, files_under, output_within, rpc, wait_for_port};
 
 /// A watchdog, not a timing assertion: the demo takes seconds.
 const WATCHDOG: Duration = Duration::from_secs(240);
 
 /// Runs `iolite demo ARGS --json` in `domain` to completion.
 fn demo(domain: &str, args: &[&str]) -> Output {
-    let mut child = Command::new(bin("iolite"))
+    let mut command = Command::new(bin("iolite"));
+    command
         .arg("demo")
         .args(args)
         .arg("--json")
-        .env("IOLITE_DOMAIN", domain)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed() > WATCHDOG {
-            let _ = child.kill();
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.wait_with_output().unwrap()
+        .env("IOLITE_DOMAIN", domain);
+    output_within(command, b"", WATCHDOG)
 }
 
 fn json_of(out: &Output) -> serde_json::Value {

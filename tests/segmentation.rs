@@ -5,13 +5,13 @@
 //! for the other by one line; `iolite eval-seg` meeting its targets.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use iolite_ports::{Blobs, Domain, Image, PixelFormat, PortName, Subscriber, SubscriberBuilder};
 use iolite_segmentation::{LabelImage, score_frame};
 
-use crate::util::{Proc, bin, domain, rpc, simulate_scene, wait_for_port};
+use crate::util::{Proc, bin, domain, output_within, rpc, simulate_scene, wait_for_port};
 
 const WATCHDOG: Duration = Duration::from_secs(30);
 
@@ -329,22 +329,11 @@ fn the_application_file_swaps_the_segmentation_by_one_line() {
 
 /// Runs `iolite eval-seg` and returns its last line (JSON).
 fn eval_seg(dataset: &Path, method: &str) -> serde_json::Value {
-    let mut child = Command::new(bin("iolite"))
+    let mut command = Command::new(bin("iolite"));
+    command
         .args(["eval-seg", "--segmentation", method, "--dataset"])
-        .arg(dataset)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed() > Duration::from_secs(300) {
-            let _ = child.kill();
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let out = child.wait_with_output().unwrap();
+        .arg(dataset);
+    let out = output_within(command, b"", Duration::from_secs(300));
     assert!(
         out.status.success(),
         "eval-seg: {}",

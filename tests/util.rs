@@ -72,14 +72,22 @@ pub struct Proc {
 impl Proc {
     /// Starts `bin(name)` with `args` in `domain`, stdout captured line by line.
     pub fn start(name: &str, domain: &str, args: &[&str]) -> Self {
-        let mut child = Command::new(bin(name))
+        let mut command = Command::new(bin(name));
+        command
             .args(args)
             .env("IOLITE_DOMAIN", domain)
-            .env("RUST_LOG", "info")
+            .env("RUST_LOG", "info");
+        Self::spawn(command)
+    }
+
+    /// Starts `command` with stdin piped and stdout captured line by line (stderr as the
+    /// command says).
+    pub fn spawn(mut command: Command) -> Self {
+        let mut child = command
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .spawn()
-            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+            .unwrap_or_else(|e| panic!("cannot start {:?}: {e}", command.get_program()));
         let stdout = child.stdout.take().expect("stdout is piped");
         let (tx, rx) = channel();
         std::thread::spawn(move || {
@@ -161,23 +169,34 @@ impl Drop for Proc {
 
 /// Runs `iolite` to completion in `domain` (a watchdog kills it after 20 s).
 pub fn iolite(domain: &str, args: &[&str]) -> Output {
-    let mut child = Command::new(bin("iolite"))
-        .args(args)
-        .env("IOLITE_DOMAIN", domain)
-        .stdin(Stdio::null())
+    let mut command = Command::new(bin("iolite"));
+    command.args(args).env("IOLITE_DOMAIN", domain);
+    output_within(command, b"", Duration::from_secs(20))
+}
+
+/// Runs `command` to completion with `input` on its stdin and returns what it printed;
+/// a watchdog (not a timing assertion) kills it after `timeout`. Both outputs are read while
+/// it runs, so a talkative program never blocks on a full pipe.
+pub fn output_within(mut command: Command, input: &[u8], timeout: Duration) -> Output {
+    let mut child = command
+        .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("start iolite");
-    let start = Instant::now();
-    while child.try_wait().ok().flatten().is_none() {
-        if start.elapsed() > Duration::from_secs(20) {
-            let _ = child.kill();
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    child.wait_with_output().expect("collect iolite output")
+        .unwrap_or_else(|e| panic!("cannot start {:?}: {e}", command.get_program()));
+    let pid = child.id() as i32;
+    let mut stdin = child.stdin.take().expect("stdin is piped");
+    let input = input.to_vec();
+    // Dropping stdin once written closes it: the program sees the end of its input.
+    std::thread::spawn(move || drop(stdin.write_all(&input)));
+    let (tx, rx) = channel();
+    std::thread::spawn(move || drop(tx.send(child.wait_with_output())));
+    let out = rx.recv_timeout(timeout).unwrap_or_else(|_| {
+        // SAFETY: kill(2) on our own child, not yet reaped (its waiter holds it).
+        unsafe { libc::kill(pid, libc::SIGKILL) };
+        rx.recv().expect("the child ends once killed")
+    });
+    out.expect("collect the child's output")
 }
 
 /// `iolite port rpc NAME WORDS...` and its reply text.

@@ -2,22 +2,27 @@
 //! `yarp write`/`yarp read` through imported and exported ports with every Bottle type,
 //! `yarp rpc` to an exported RPC port, images both ways, the fake iCub's cameras and
 //! encoders driving `sfm`, a grasp posture moving the fake arm, the name server restarted
-//! mid-run and garbage sent to the bridge's ports.
+//! mid-run, garbage sent to the bridge's ports, and the live-robot application.
 
 use std::io::Write;
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
 use iolite_ports::{
-    Bottle, BottleHeader, BottleText, Domain, Envelope, Image, ImageHeader, ImageInfo, Joints,
-    PixelFormat, PortName, PublisherBuilder, Stereo, SubscriberBuilder, now_stamp,
+    Bottle, BottleHeader, BottleText, Context, Domain, Envelope, Image, ImageHeader, ImageInfo,
+    Joints, ModuleName, PixelFormat, Publisher, Stereo, Subscriber, now_stamp,
 };
 use iolite_yarp::{Item, OutputPort, YarpVersion};
 
-use crate::util::{Proc, domain, eventually, rpc};
-use crate::yarp_network::{Release, YarpNet, YarpProc};
+use crate::util::{Proc, TestDomain, bin, domain, eventually, output_within, rpc, wait_for_port};
+use crate::yarp_network::{Release, YarpNet, next_data_line};
 
 const WAIT: Duration = Duration::from_secs(20);
+
+/// The test's own node in the domain `d`.
+fn test_ports(d: &str) -> Context {
+    Context::new(ModuleName::new("/test").unwrap(), Domain::named(d).unwrap()).unwrap()
+}
 
 /// Starts the bridge called `name` with `settings` (RON fields, without the server).
 fn bridge(net: &YarpNet, dom: &str, name: &str, release: Release, settings: &str) -> Proc {
@@ -37,10 +42,77 @@ fn bridge(net: &YarpNet, dom: &str, name: &str, release: Release, settings: &str
     )
 }
 
-fn yarp(net: &YarpNet, args: &[&str]) -> YarpProc {
-    let mut c = net.command("yarp");
-    c.args(args);
-    YarpProc::start(c)
+/// `yarp write /w` imported as the iolite port `/w`, and the iolite port `/t/out` exported,
+/// through a bridge called `name` (plus `extra` settings). Processes stop before the ports
+/// close and the domain is released (field order).
+struct BottleRig {
+    bridge: Proc,
+    writer: Proc,
+    imported: Subscriber<BottleText>,
+    out: Publisher<BottleText>,
+    _ports: Context,
+    d: TestDomain,
+}
+
+impl BottleRig {
+    fn new(net: &YarpNet, tag: &str, name: &str, release: Release, extra: &str) -> Self {
+        let d = domain(tag);
+        let ports = test_ports(&d);
+        let imported = ports.open_subscriber("/w").unwrap();
+        let out = ports.open_publisher("/t/out").unwrap();
+        let writer = net.yarp(&["write", "/w"]);
+        net.wait_registered("/w", WAIT);
+        let settings = format!(r#"import: ["/w"], export: ["/t/out"], {extra}"#);
+        let bridge = bridge(net, &d, name, release, &settings);
+        Self {
+            bridge,
+            writer,
+            imported,
+            out,
+            _ports: ports,
+            d,
+        }
+    }
+
+    /// Types `line` into `yarp write` until the imported port gets it; its envelope and text.
+    fn write_until_imported(&mut self, line: &str) -> (Envelope, String) {
+        let expected = Bottle::parse(line).unwrap();
+        let mut got = None;
+        eventually("yarp write reaches the imported port", WAIT, || {
+            self.writer.send_line(line);
+            got = self
+                .imported
+                .receive(Some(Duration::from_millis(300)))
+                .unwrap()
+                .map(|m| {
+                    (
+                        m.envelope(),
+                        String::from_utf8_lossy(m.payload()).into_owned(),
+                    )
+                });
+            got.as_ref()
+                .is_some_and(|(_, text)| Bottle::parse(text).as_ref() == Ok(&expected))
+        });
+        got.unwrap()
+    }
+
+    /// Publishes `text` on the exported port until `yarp read READER /t/out` prints a line.
+    fn read_exported(&self, net: &YarpNet, reader: &str, text: &str) -> String {
+        let reader = net.yarp(&["read", reader, "/t/out"]);
+        let mut line = None;
+        eventually("an exported message reaches yarp read", WAIT, || {
+            let envelope = Envelope {
+                seq: 5,
+                stamp: now_stamp(),
+            };
+            self.out
+                .publish(BottleHeader { envelope }, text.as_bytes())
+                .unwrap();
+            line = next_data_line(&reader, Duration::from_millis(300));
+            line.is_some()
+        });
+        line.unwrap()
+    }
 }
 
 /// Every type `yarp write` can type, as a line.
@@ -55,54 +127,19 @@ fn same_bottle(printed: &str, expected: &str) {
 
 fn write_and_read_through_the_bridge(release: Release) {
     let net = YarpNet::server(release);
-    let d = domain(&format!("ywr{}", release.number()));
-    let dom = Domain::named(&d).unwrap();
-    let node = dom.node("test").unwrap();
-    let imported = SubscriberBuilder::<BottleText>::new(&node, PortName::new("/w").unwrap())
-        .create()
-        .unwrap();
-    let out = PublisherBuilder::<BottleText>::new(&node, PortName::new("/t/out").unwrap())
-        .create()
-        .unwrap();
-    let mut writer = yarp(&net, &["write", "/w"]);
-    net.wait_registered("/w", WAIT);
-    let _bridge = bridge(
-        &net,
-        &d,
-        "/ybwr",
-        release,
-        r#"import: ["/w"], export: ["/t/out"]"#,
-    );
-
-    // yarp write -> imported iolite port
-    let mut got = None;
-    eventually("yarp write reaches the imported port", WAIT, || {
-        writer.send_line(ALL_TEXT_TYPES);
-        got = imported.receive(Some(Duration::from_millis(300))).unwrap();
-        got.is_some()
-    });
-    let m = got.unwrap();
-    same_bottle(std::str::from_utf8(m.payload()).unwrap(), ALL_TEXT_TYPES);
+    let tag = format!("ywr{}", release.number());
+    let mut rig = BottleRig::new(&net, &tag, "/ybwr", release, "");
+    let (envelope, text) = rig.write_until_imported(ALL_TEXT_TYPES);
+    same_bottle(&text, ALL_TEXT_TYPES);
     assert!(
-        (m.envelope().stamp - now_stamp()).abs() < 10.0,
+        (envelope.stamp - now_stamp()).abs() < 10.0,
         "the message is stamped on arrival"
     );
-
-    // exported iolite port -> yarp read
     net.wait_registered("/t/out", WAIT);
-    let reader = yarp(&net, &["read", "/r", "/t/out"]);
-    let mut line = None;
-    eventually("an exported message reaches yarp read", WAIT, || {
-        let envelope = Envelope {
-            seq: 5,
-            stamp: now_stamp(),
-        };
-        out.publish(BottleHeader { envelope }, ALL_TEXT_TYPES.as_bytes())
-            .unwrap();
-        line = reader.next_data_line(Duration::from_millis(300));
-        line.is_some()
-    });
-    same_bottle(&line.unwrap(), ALL_TEXT_TYPES);
+    same_bottle(
+        &rig.read_exported(&net, "/r", ALL_TEXT_TYPES),
+        ALL_TEXT_TYPES,
+    );
 }
 
 #[test]
@@ -124,7 +161,7 @@ fn every_wire_type_reaches_yarp_read(release: Release) {
         YarpVersion::V4
     };
     let port = OutputPort::open(&net.ns(), "/t/types", version).unwrap();
-    let reader = yarp(&net, &["read", "/r", "/t/types"]);
+    let reader = net.yarp(&["read", "/r", "/t/types"]);
     let items = vec![
         Item::Int8(-5),
         Item::Int16(300),
@@ -146,7 +183,7 @@ fn every_wire_type_reaches_yarp_read(release: Release) {
     let mut line = None;
     eventually("yarp read prints every type", WAIT, || {
         port.write(&[&bytes], None);
-        line = reader.next_data_line(Duration::from_millis(300));
+        line = next_data_line(&reader, Duration::from_millis(300));
         line.is_some()
     });
     same_bottle(
@@ -168,26 +205,9 @@ fn every_bottle_type_reaches_yarp_read_with_yarp_4() {
 /// `yarp rpc PORT` with `lines` typed on its stdin, and what it printed (its stdout is
 /// buffered when it is not a terminal, so it is read once the program has exited).
 fn yarp_rpc(net: &YarpNet, port: &str, lines: &str) -> String {
-    let mut c = net.command("yarp");
-    c.args(["rpc", port])
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null());
-    let mut child = c.spawn().expect("start yarp rpc");
-    let mut stdin = child.stdin.take().expect("piped");
-    stdin
-        .write_all(lines.as_bytes())
-        .expect("type the requests");
-    drop(stdin);
-    let start = Instant::now();
-    while child.try_wait().ok().flatten().is_none() {
-        if start.elapsed() > WAIT {
-            let _ = child.kill();
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let out = child.wait_with_output().expect("yarp rpc's output");
+    let mut command = net.command("yarp");
+    command.args(["rpc", port]);
+    let out = output_within(command, lines.as_bytes(), WAIT);
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
@@ -250,13 +270,11 @@ fn images_both_ways(release: Release) {
             ],
         );
         let d = domain(&format!("yim{}{w}", release.number()));
-        let dom = Domain::named(&d).unwrap();
-        let node = dom.node("test").unwrap();
-        let camera =
-            SubscriberBuilder::<Image>::new(&node, PortName::new("/icub/cam/left").unwrap())
-                .create()
-                .unwrap();
-        let out = PublisherBuilder::<Image>::new(&node, PortName::new("/t/img:o").unwrap())
+        let ports = test_ports(&d);
+        let camera = ports.open_subscriber::<Image>("/icub/cam/left").unwrap();
+        let out = ports
+            .publisher::<Image>("/t/img:o")
+            .unwrap()
             .initial_len((w * h * 3) as usize)
             .create()
             .unwrap();
@@ -272,13 +290,8 @@ fn images_both_ways(release: Release) {
         let mut frames = Vec::new();
         eventually("camera frames arrive", WAIT, || {
             if let Some(m) = camera.receive(Some(Duration::from_millis(200))).unwrap() {
-                frames.push((
-                    m.header().width,
-                    m.header().height,
-                    m.header().format,
-                    m.envelope(),
-                    m.payload().len(),
-                ));
+                let h = m.header();
+                frames.push((h.width, h.height, h.format, m.envelope(), m.payload().len()));
             }
             frames.len() >= 3
         });
@@ -301,7 +314,7 @@ fn images_both_ways(release: Release) {
 
         // iolite image -> yarp read
         net.wait_registered("/t/img:o", WAIT);
-        let reader = yarp(&net, &["read", "/r", "/t/img:o"]);
+        let reader = net.yarp(&["read", "/r", "/t/img:o"]);
         let pixels = test_image(w, h);
         let mut line = None;
         // yarp read prints a 640x480 image as a 3.5 MB line: slow on a loaded machine.
@@ -310,18 +323,13 @@ fn images_both_ways(release: Release) {
             Duration::from_secs(60),
             || {
                 let info = ImageInfo::packed(w, h, PixelFormat::Rgb8, now_stamp());
-                out.publish(
-                    ImageHeader::new(
-                        Envelope {
-                            seq: 1,
-                            stamp: info.stamp,
-                        },
-                        info,
-                    ),
-                    &pixels,
-                )
-                .unwrap();
-                line = reader.next_data_line(Duration::from_secs(3));
+                let envelope = Envelope {
+                    seq: 1,
+                    stamp: info.stamp,
+                };
+                out.publish(ImageHeader::new(envelope, info), &pixels)
+                    .unwrap();
+                line = next_data_line(&reader, Duration::from_secs(3));
                 line.is_some()
             },
         );
@@ -352,15 +360,11 @@ fn the_fake_robots_cameras_and_encoders_drive_sfm() {
         &["--parts", "head:6 torso:3", "--mode", "rand"],
     );
     let d = domain("ysfm");
-    let dom = Domain::named(&d).unwrap();
-    let node = dom.node("test").unwrap();
-    let stereo =
-        SubscriberBuilder::<Stereo>::new(&node, PortName::new("/yarpdataplayer/stereo:o").unwrap())
-            .create()
-            .unwrap();
-    let disparity = SubscriberBuilder::<Image>::new(&node, PortName::new("/SFM/disp:o").unwrap())
-        .create()
+    let ports = test_ports(&d);
+    let stereo = ports
+        .open_subscriber::<Stereo>("/yarpdataplayer/stereo:o")
         .unwrap();
+    let disparity = ports.open_subscriber::<Image>("/SFM/disp:o").unwrap();
     let _bridge = bridge(
         &net,
         &d,
@@ -370,9 +374,7 @@ fn the_fake_robots_cameras_and_encoders_drive_sfm() {
     );
     // The fake cameras are not synchronised (a real iCub's are): pairs up to 50 ms apart.
     let _sfm = Proc::start("sfm", &d, &["--max_pair_dt", "0.05"]);
-    let mut c = net.command("yarp");
-    c.args(["rpc", "/icub/head/rpc:i"]);
-    let mut head = YarpProc::start(c);
+    let mut head = net.yarp(&["rpc", "/icub/head/rpc:i"]);
     head.send_line("set pos 0 12");
     let mut seen_head = 0.0;
     eventually("stereo frames carry the head encoders", WAIT, || {
@@ -417,16 +419,13 @@ fn a_grasp_posture_moves_the_fake_arm_within_its_limits() {
         &["--cams", "", "--parts", "torso:3 right_arm:16"],
     );
     let d = domain("yarm");
-    let dom = Domain::named(&d).unwrap();
-    let node = dom.node("test").unwrap();
-    let arm =
-        SubscriberBuilder::<Joints>::new(&node, PortName::new("/icub/right_arm/state:o").unwrap())
-            .create()
-            .unwrap();
-    let torso =
-        SubscriberBuilder::<Joints>::new(&node, PortName::new("/icub/torso/state:o").unwrap())
-            .create()
-            .unwrap();
+    let ports = test_ports(&d);
+    let arm = ports
+        .open_subscriber::<Joints>("/icub/right_arm/state:o")
+        .unwrap();
+    let torso = ports
+        .open_subscriber::<Joints>("/icub/torso/state:o")
+        .unwrap();
     let _bridge = bridge(
         &net,
         &d,
@@ -434,9 +433,9 @@ fn a_grasp_posture_moves_the_fake_arm_within_its_limits() {
         Release::V3,
         r#"import: ["/icub/right_arm/state:o", "/icub/torso/state:o"], motion: (max_speed_deg_s: 25.0)"#,
     );
-    crate::util::wait_for_port(&d, "/ybarm/rpc", WAIT);
+    wait_for_port(&d, "/ybarm/rpc", WAIT);
     // The newest state (the boards stream at 100 Hz: drain, don't wait for silence).
-    let latest = |s: &iolite_ports::Subscriber<Joints>| {
+    let latest = |s: &Subscriber<Joints>| {
         let mut last = s
             .receive(Some(Duration::from_millis(300)))
             .unwrap()
@@ -491,74 +490,27 @@ fn a_grasp_posture_moves_the_fake_arm_within_its_limits() {
 #[test]
 fn the_bridge_outlives_a_name_server_restart_and_a_writer_restart() {
     let mut net = YarpNet::server(Release::V3);
-    let d = domain("yrst");
-    let dom = Domain::named(&d).unwrap();
-    let node = dom.node("test").unwrap();
-    let imported = SubscriberBuilder::<BottleText>::new(&node, PortName::new("/w").unwrap())
-        .create()
-        .unwrap();
-    let out = PublisherBuilder::<BottleText>::new(&node, PortName::new("/t/out").unwrap())
-        .create()
-        .unwrap();
-    let mut writer = yarp(&net, &["write", "/w"]);
-    net.wait_registered("/w", WAIT);
-    let _bridge = bridge(
-        &net,
-        &d,
-        "/ybrst",
-        Release::V3,
-        r#"import: ["/w"], export: ["/t/out"]"#,
-    );
-    let read_one = |net: &YarpNet, reader_name: &str| {
-        let reader = yarp(net, &["read", reader_name, "/t/out"]);
-        let mut line = None;
-        eventually("yarp read gets an exported message", WAIT, || {
-            out.publish(
-                BottleHeader {
-                    envelope: Envelope {
-                        seq: 1,
-                        stamp: now_stamp(),
-                    },
-                },
-                b"hello 1",
-            )
-            .unwrap();
-            line = reader.next_data_line(Duration::from_millis(300));
-            line.is_some()
-        });
-        assert_eq!(line.unwrap(), "hello 1");
-    };
+    let mut rig = BottleRig::new(&net, "yrst", "/ybrst", Release::V3, "");
     net.wait_registered("/t/out", WAIT);
-    read_one(&net, "/r1");
-    eventually("the import works", WAIT, || {
-        writer.send_line("before");
-        imported
-            .receive(Some(Duration::from_millis(300)))
-            .unwrap()
-            .is_some()
-    });
+    assert_eq!(rig.read_exported(&net, "/r1", "hello 1"), "hello 1");
+    rig.write_until_imported("before");
 
     // The writer goes away (a new name server would hand its port to the next program, as
     // YARP's own ports are numbered by the server), then the name server dies and comes back.
-    drop(writer);
+    rig.writer.terminate(Duration::from_secs(3));
     net.kill_server();
     std::thread::sleep(Duration::from_millis(500));
     net.start_server();
     // The bridge registers its ports again by itself.
     net.wait_registered("/t/out", WAIT);
     net.wait_registered("/ybrst/w", WAIT);
-    read_one(&net, "/r2");
+    assert_eq!(rig.read_exported(&net, "/r2", "hello 1"), "hello 1");
 
     // A new writer comes (on the new server): the import reconnects.
-    let mut writer = yarp(&net, &["write", "/w"]);
+    rig.writer = net.yarp(&["write", "/w"]);
     net.wait_registered("/w", WAIT);
-    let mut got = None;
-    eventually("the import reconnects to the new writer", WAIT, || {
-        writer.send_line("after restart");
-        got = imported.receive(Some(Duration::from_millis(300))).unwrap();
-        got.as_ref()
-            .is_some_and(|m| m.payload() == b"after restart")
-    });
+    let (_, text) = rig.write_until_imported("after restart");
+    assert_eq!(text, "after restart");
 }
 
 /// Sends `bytes` to the port `name` and waits for the bridge to close the connection.
@@ -580,68 +532,47 @@ fn send_garbage(net: &YarpNet, name: &str, bytes: &[u8]) {
     }
 }
 
+/// A binary message header with two blocks: the port command (8 bytes) and `len` bytes.
+fn message_head(len: i32) -> Vec<u8> {
+    let mut m = vec![
+        0x59, 0x41, 10, 0, 0, 0, 0x52, 0x50, 2, 1, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff,
+    ];
+    for l in [8, len, 0] {
+        m.extend_from_slice(&l.to_le_bytes());
+    }
+    m
+}
+
 #[test]
 fn garbage_closes_only_its_own_connection() {
     let net = YarpNet::server(Release::V3);
-    let d = domain("ygbg");
-    let dom = Domain::named(&d).unwrap();
-    let node = dom.node("test").unwrap();
-    let out = PublisherBuilder::<BottleText>::new(&node, PortName::new("/t/out").unwrap())
-        .create()
-        .unwrap();
-    let imported = SubscriberBuilder::<BottleText>::new(&node, PortName::new("/w").unwrap())
-        .create()
-        .unwrap();
-    let mut writer = yarp(&net, &["write", "/w"]);
-    net.wait_registered("/w", WAIT);
-    let mut bridge = bridge(
-        &net,
-        &d,
-        "/ybgbg",
-        Release::V3,
-        r#"import: ["/w"], export: ["/t/out"], rpc_export: ["/ybgbg/rpc"]"#,
-    );
+    let extra = r#"rpc_export: ["/ybgbg/rpc"]"#;
+    let mut rig = BottleRig::new(&net, "ygbg", "/ybgbg", Release::V3, extra);
     for name in ["/t/out", "/ybgbg/w", "/ybgbg/rpc"] {
         net.wait_registered(name, WAIT);
     }
-    let mut hello = vec![
+    let hello = [
         0x59, 0x41, 0xe4, 0x1e, 0, 0, 0x52, 0x50, 3, 0, 0, 0, b'/', b'x', 0,
     ];
-    let huge = {
-        let mut m = hello.clone();
-        m.extend_from_slice(&[
-            0x59, 0x41, 10, 0, 0, 0, 0x52, 0x50, 2, 1, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff,
-            0xff,
-        ]);
-        m.extend_from_slice(&8i32.to_le_bytes());
-        m.extend_from_slice(&i32::MAX.to_le_bytes());
-        m.extend_from_slice(&0i32.to_le_bytes());
-        m
-    };
-    let bad_bottle = {
-        let mut m = hello.clone();
-        m.extend_from_slice(&[
-            0x59, 0x41, 10, 0, 0, 0, 0x52, 0x50, 2, 1, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff,
-            0xff,
-        ]);
-        m.extend_from_slice(&8i32.to_le_bytes());
-        m.extend_from_slice(&8i32.to_le_bytes());
-        m.extend_from_slice(&0i32.to_le_bytes());
-        m.extend_from_slice(&[0, 0, 0, 0, b'~', b'D', 0, 1]);
-        m.extend_from_slice(&[0, 1, 0, 0, 0xff, 0xff, 0xff, 0x7f]);
-        m
-    };
+    let huge = [&hello[..], &message_head(i32::MAX)].concat();
+    let bad_bottle = [
+        &hello[..],
+        &message_head(8),
+        &[0, 0, 0, 0, b'~', b'D', 0, 1],
+        &[0, 1, 0, 0, 0xff, 0xff, 0xff, 0x7f],
+    ]
+    .concat();
     let mut noise = Vec::new();
     let mut x: u32 = 12345;
     for _ in 0..4096 {
         x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
         noise.push((x >> 16) as u8);
     }
-    hello.extend_from_slice(&noise);
+    let hello_then_noise = [&hello[..], &noise].concat();
     for name in ["/t/out", "/ybgbg/w", "/ybgbg/rpc"] {
         for garbage in [
             &noise[..],
-            &hello[..],
+            &hello_then_noise[..],
             &huge[..],
             &bad_bottle[..],
             b"CONNACK x\r\na\r\n[add] \"/nowhere\"\r\nq\r\n",
@@ -651,32 +582,13 @@ fn garbage_closes_only_its_own_connection() {
         }
     }
     assert!(
-        bridge.wait_exit(Duration::from_millis(200)).is_none(),
+        rig.bridge.wait_exit(Duration::from_millis(200)).is_none(),
         "the bridge is still running"
     );
     // Every link still works.
-    let reader = yarp(&net, &["read", "/r", "/t/out"]);
-    eventually("the export still works", WAIT, || {
-        out.publish(
-            BottleHeader {
-                envelope: Envelope {
-                    seq: 1,
-                    stamp: now_stamp(),
-                },
-            },
-            b"still here",
-        )
-        .unwrap();
-        reader.next_data_line(Duration::from_millis(300)).is_some()
-    });
-    eventually("the import still works", WAIT, || {
-        writer.send_line("still here");
-        imported
-            .receive(Some(Duration::from_millis(300)))
-            .unwrap()
-            .is_some()
-    });
-    let status = rpc(&d, "/ybgbg/rpc", &["status"]);
+    assert_eq!(rig.read_exported(&net, "/r", "still here"), "still here");
+    rig.write_until_imported("still here");
+    let status = rpc(&rig.d, "/ybgbg/rpc", &["status"]);
     assert!(status.contains("import /w"), "{status}");
 }
 
@@ -705,13 +617,20 @@ fn the_live_robot_application_runs_on_the_fake_icub() {
         app.contains("scripts/apps/yarp-bridge-icub.ron"),
         "the application names the bridge's settings"
     );
-    let app = app.replace(
-        "scripts/apps/yarp-bridge-icub.ron",
-        "yarp-bridge-fake-icub.ron",
-    );
+    // The fake cameras are not synchronised (a real iCub's are): pairs up to 50 ms apart.
+    let app = app
+        .replace(
+            "scripts/apps/yarp-bridge-icub.ron",
+            "yarp-bridge-fake-icub.ron",
+        )
+        .replace(
+            r#"args: ["--stereo", "/yarpdataplayer/stereo:o"]"#,
+            r#"args: ["--stereo", "/yarpdataplayer/stereo:o", "--max_pair_dt", "0.05"]"#,
+        );
     std::fs::write(run.join("app.ron"), app).unwrap();
-    let mut c = std::process::Command::new(crate::util::bin("iolite"));
-    c.current_dir(&run)
+    let mut command = std::process::Command::new(bin("iolite"));
+    command
+        .current_dir(&run)
         .args([
             "run",
             "app.ron",
@@ -721,9 +640,8 @@ fn the_live_robot_application_runs_on_the_fake_icub() {
             "60",
         ])
         .env("IOLITE_DOMAIN", &*d)
-        .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null());
-    let _app = YarpProc::start(c);
+    let _app = Proc::spawn(command);
     net.wait_registered("/iolStateMachineHandler/human:rpc", Duration::from_secs(60));
     net.wait_registered("/SFM/disp:o", Duration::from_secs(60));
     let mut printed = String::new();
@@ -736,9 +654,8 @@ fn the_live_robot_application_runs_on_the_fake_icub() {
         },
     );
     assert!(!printed.contains("unavailable"), "{printed}");
-    let reader = yarp(&net, &["read", "/r", "/SFM/disp:o"]);
-    let line = reader
-        .next_data_line(Duration::from_secs(80))
+    let reader = net.yarp(&["read", "/r", "/SFM/disp:o"]);
+    let line = next_data_line(&reader, Duration::from_secs(80))
         .expect("sfm's disparity reaches yarp read");
     assert!(
         line.starts_with("[mat] [dec]"),

@@ -188,11 +188,14 @@ pub trait Module: Sized {
         Vec::new()
     }
 
-    /// Does one step of work: read inputs, compute, publish.
+    /// Does one step of work: read inputs, compute, publish. A module that only answers RPC
+    /// keeps the default, which does nothing.
     ///
     /// # Errors
     /// A failure stops the module (after `interrupt` and `close`) and is reported.
-    fn update(&mut self, ctx: &Context) -> Result<Flow, ModuleError>;
+    fn update(&mut self, _ctx: &Context) -> Result<Flow, ModuleError> {
+        Ok(Flow::Continue)
+    }
 
     /// Answers an RPC command.
     fn respond(&mut self, _ctx: &Context, _command: &Bottle) -> Reply {

@@ -21,6 +21,8 @@
 #include <yarp/os/SystemClock.h>
 #include <yarp/sig/Image.h>
 
+#include "yarp_bench_common.h"
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -55,59 +57,21 @@ void usage(const char* prog) {
                  prog);
 }
 
-bool parse_int(const char* s, int& out) {
-    char* end = nullptr;
-    long v = std::strtol(s, &end, 10);
-    if (end == s || *end != '\0') return false;
-    out = static_cast<int>(v);
-    return true;
-}
-
-bool parse_double(const char* s, double& out) {
-    char* end = nullptr;
-    double v = std::strtod(s, &end);
-    if (end == s || *end != '\0') return false;
-    out = v;
-    return true;
-}
-
+// Returns false (after printing why) on a bad command line.
 bool parse_args(int argc, char** argv, Options& o) {
-    for (int i = 1; i < argc; ++i) {
-        std::string key = argv[i];
-        if (key == "--help" || key == "-h") {
-            usage(argv[0]);
-            std::exit(0);
-        }
-        if (i + 1 >= argc) {
-            std::fprintf(stderr, "error: option %s needs a value\n", key.c_str());
-            return false;
-        }
-        const char* val = argv[++i];
-        bool ok = true;
-        if (key == "--name") {
-            o.name = val;
-        } else if (key == "--from") {
-            o.from = val;
-        } else if (key == "--count") {
-            ok = parse_int(val, o.count) && o.count > 0;
-        } else if (key == "--warmup") {
-            ok = parse_int(val, o.warmup) && o.warmup >= 0;
-        } else if (key == "--timeout") {
-            ok = parse_double(val, o.timeout) && o.timeout > 0.0;
-        } else if (key == "--width") {
-            ok = parse_int(val, o.width) && o.width > 0;
-        } else if (key == "--height") {
-            ok = parse_int(val, o.height) && o.height > 0;
-        } else {
-            std::fprintf(stderr, "error: unknown option %s\n", key.c_str());
-            return false;
-        }
-        if (!ok) {
-            std::fprintf(stderr, "error: bad value '%s' for %s\n", val, key.c_str());
-            return false;
-        }
-    }
-    return true;
+    using yarp_bench::checked;
+    using yarp_bench::parse_double;
+    using yarp_bench::parse_int;
+    return yarp_bench::parse_options(argc, argv, usage, [&](const std::string& key, const char* val) {
+        if (key == "--name") { o.name = val; return yarp_bench::Option::Set; }
+        if (key == "--from") { o.from = val; return yarp_bench::Option::Set; }
+        if (key == "--count") return checked(parse_int(val, o.count) && o.count > 0);
+        if (key == "--warmup") return checked(parse_int(val, o.warmup) && o.warmup >= 0);
+        if (key == "--timeout") return checked(parse_double(val, o.timeout) && o.timeout > 0.0);
+        if (key == "--width") return checked(parse_int(val, o.width) && o.width > 0);
+        if (key == "--height") return checked(parse_int(val, o.height) && o.height > 0);
+        return yarp_bench::Option::Unknown;
+    });
 }
 
 // Nearest rank: the smallest sample with at least p percent of the samples <= it.
@@ -152,12 +116,7 @@ int main(int argc, char** argv) {
     const double t_start = yarp::os::SystemClock::nowSystem();
 
     yarp::os::Network yarp;
-    if (!yarp::os::Network::checkNetwork(5.0)) {
-        std::fprintf(stderr,
-                     "error: no YARP name server reachable (start one with `yarpserver`, "
-                     "check YARP_CONFIG_HOME/yarp.conf and YARP_IP)\n");
-        return 1;
-    }
+    if (!yarp_bench::name_server_reachable()) return 1;
 
     yarp::os::BufferedPort<yarp::sig::ImageOf<yarp::sig::PixelRgb>> port;
     // FIFO instead of "keep only the newest": every frame is read, none is dropped.

@@ -18,7 +18,7 @@ use std::time::Duration;
 
 use iolite_ports::Envelope;
 
-use crate::{WireError, YarpError, YarpVersion, decode_bottle};
+use crate::{Item, WireError, YarpError, YarpVersion, decode_bottle};
 
 /// The largest message a connection accepts, all blocks together (a 1920x1080 float image
 /// is 8.3 MB).
@@ -333,25 +333,26 @@ impl Connection {
         Ok(())
     }
 
-    /// Sends a Bottle expecting a reply (`~d`, as `yarp rpc`) and returns the reply Bottle's
-    /// bytes, found by decoding it with `version`'s tags.
+    /// Sends a Bottle expecting a reply (`~d`, as `yarp rpc`) and returns the reply, decoded
+    /// with `version`'s tags (decoding is also how its end is found: the reply has no length).
     ///
     /// # Errors
     /// As [`Connection::send`]; [`YarpError::Wire`] when the reply is not a Bottle.
-    pub fn request(&mut self, bottle: &[u8], version: YarpVersion) -> Result<Vec<u8>, YarpError> {
+    pub fn request(&mut self, bottle: &[u8], version: YarpVersion) -> Result<Vec<Item>, YarpError> {
         let command = Command::Data {
             reply: true,
             envelope: None,
         };
         self.write_message(command, &[bottle])?;
-        let reply = self.read_raw_bottle(version)?;
+        let reply = self.read_reply(version)?;
         if matches!(self.framing, Framing::Binary { acks: true }) {
             self.read_ack()?;
         }
         Ok(reply)
     }
 
-    fn read_raw_bottle(&mut self, version: YarpVersion) -> Result<Vec<u8>, YarpError> {
+    /// Reads one raw Bottle, growing the bytes until they decode.
+    fn read_reply(&mut self, version: YarpVersion) -> Result<Vec<Item>, YarpError> {
         let mut bytes = Vec::new();
         loop {
             let available = self
@@ -364,10 +365,9 @@ impl Connection {
             let start = bytes.len();
             bytes.extend_from_slice(available);
             match decode_bottle(&bytes, version) {
-                Ok((_, used)) => {
+                Ok((items, used)) => {
                     self.reader.consume(used - start);
-                    bytes.truncate(used);
-                    return Ok(bytes);
+                    return Ok(items);
                 }
                 Err(WireError::Truncated { .. }) if bytes.len() < MAX_MESSAGE_BYTES => {
                     let n = bytes.len() - start;
@@ -417,22 +417,22 @@ impl Connection {
         }
         header.extend_from_slice(&0i32.to_le_bytes());
         header.extend_from_slice(&cmd);
-        let small: usize = blocks.iter().map(|b| b.len()).sum();
-        if small <= 4096 {
+        // Small payloads go out with the header in one write; large ones are written from
+        // where they are, without a copy.
+        let small = blocks.iter().map(|b| b.len()).sum::<usize>() <= 4096;
+        if small {
             for b in blocks {
                 header.extend_from_slice(b);
             }
-            let header = std::mem::take(&mut self.scratch);
-            let result = self.write_raw(&header);
-            self.scratch = header;
-            return result;
         }
-        let header = std::mem::take(&mut self.scratch);
-        let result = self.write_raw(&header);
-        self.scratch = header;
-        result?;
-        for b in blocks {
-            self.write_raw(b)?;
+        let write = io_err("write", &self.peer_name);
+        self.writer.write_all(&self.scratch).map_err(write)?;
+        if !small {
+            for b in blocks {
+                self.writer
+                    .write_all(b)
+                    .map_err(io_err("write", &self.peer_name))?;
+            }
         }
         Ok(())
     }

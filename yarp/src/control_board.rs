@@ -18,6 +18,14 @@ pub struct MoveLimits {
     pub max_speed_deg_s: f64,
 }
 
+/// A move that passed [`ControlBoard::check_move`], for the board that checked it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedMove {
+    part: String,
+    target_deg: Vec<f64>,
+    speed_deg_s: f64,
+}
+
 /// A client of one part's control board (`/icub/right_arm`).
 #[derive(Debug)]
 pub struct ControlBoard {
@@ -140,7 +148,25 @@ impl ControlBoard {
         speed_deg_s: f64,
         limits: &MoveLimits,
     ) -> Result<(), YarpError> {
-        self.check_move(target_deg, speed_deg_s, limits)?;
+        let checked = self.check_move(target_deg, speed_deg_s, limits)?;
+        self.execute(&checked)
+    }
+
+    /// Sends a move [`ControlBoard::check_move`] passed: each joint to position mode at its
+    /// speed, then every position at once. Several boards' moves are checked first and
+    /// executed after, so a refusal on one sends nothing to any.
+    ///
+    /// # Errors
+    /// [`YarpError::Refused`] for a move checked on another board, or what the board
+    /// answered.
+    pub fn execute(&mut self, checked: &CheckedMove) -> Result<(), YarpError> {
+        if checked.part != self.part {
+            return Err(YarpError::Refused(format!(
+                "a move checked on {} sent to {}",
+                checked.part, self.part
+            )));
+        }
+        let (target_deg, speed_deg_s) = (&checked.target_deg, checked.speed_deg_s);
         let mut current = self.encoders()?;
         current.resize(self.axes, 0.0);
         for j in 0..target_deg.len() {
@@ -159,7 +185,8 @@ impl ControlBoard {
         self.expect_ok(command(&["set", "poss"]).with(Value::floats(&current)))
     }
 
-    /// Runs the checks of [`ControlBoard::move_to`] without moving.
+    /// Runs the checks of [`ControlBoard::move_to`] without moving; the move to
+    /// [`ControlBoard::execute`] when they pass.
     ///
     /// # Errors
     /// As [`ControlBoard::move_to`].
@@ -168,7 +195,7 @@ impl ControlBoard {
         target_deg: &[f64],
         speed_deg_s: f64,
         limits: &MoveLimits,
-    ) -> Result<(), YarpError> {
+    ) -> Result<CheckedMove, YarpError> {
         let part = self.part.clone();
         let refuse = |why: String| Err(YarpError::Refused(format!("{part}: {why}")));
         if target_deg.is_empty() || target_deg.len() > self.axes {
@@ -203,7 +230,11 @@ impl ControlBoard {
                 ));
             }
         }
-        Ok(())
+        Ok(CheckedMove {
+            part: self.part.clone(),
+            target_deg: target_deg.to_vec(),
+            speed_deg_s,
+        })
     }
 
     fn expect_ok(&mut self, request: Bottle) -> Result<(), YarpError> {

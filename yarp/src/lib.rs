@@ -12,20 +12,24 @@
 //! - [`connection`]: the tcp carrier (acknowledgements, envelopes) and the text carriers.
 //! - Ports: [`OutputPort`], [`InputPort`], [`RpcServerPort`], [`RpcClient`].
 //! - [`ControlBoard`]: a robot part's remote control board (position moves, encoders).
+//! - [`programs`]: a YARP install's own programs run with the environment YARP needs.
 
 pub mod connection;
 mod control_board;
 mod error;
 mod name_server;
 mod port;
+pub mod programs;
 pub mod wire_bottle;
 pub mod wire_image;
 
-pub use control_board::{ControlBoard, MoveLimits};
+pub use control_board::{CheckedMove, ControlBoard, MoveLimits};
 pub use error::YarpError;
 pub use name_server::{Contact, NameServer};
 pub use port::{Content, Delivery, InputPort, OutputPort, RpcClient, RpcHandler, RpcServerPort};
 pub use wire_bottle::{
     Item, WireError, YarpVersion, decode_bottle, encode_bottle, items_from_bottle, items_to_bottle,
 };
-pub use wire_image::{WireImage, decode_image, encode_image, looks_like_image};
+pub use wire_image::{
+    WireImage, decode_image, encode_image, encode_image_header, looks_like_image,
+};

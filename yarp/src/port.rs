@@ -784,7 +784,7 @@ impl RpcClient {
             }
         };
         match conn.request(&bytes, self.version) {
-            Ok(reply) => Ok(items_to_bottle(&decode_bottle(&reply, self.version)?.0)),
+            Ok(reply) => Ok(items_to_bottle(&reply)),
             Err(e) => {
                 self.conn = None;
                 Err(e)

@@ -147,34 +147,24 @@ fn padded(n: usize, quantum: usize) -> Option<usize> {
     n.checked_next_multiple_of(quantum)
 }
 
-/// Header + padded pixels of one image, ready to be sent as two blocks.
-///
-/// `rows` holds `height` rows, `row_bytes` apart, each starting with `width *
-/// format.bytes_per_pixel()` pixel bytes (the last row may end right after
-/// its pixels). `header` receives the 60-byte header and `pixels` the rows,
-/// each padded with zeros to a multiple of `quantum`; both are cleared first.
-/// `version` chooses the form of the quantum slot (YARP 3: `quantum | 1 <<
-/// 16`, i.e. `topIsLow` set; YARP 4: `quantum`).
+/// The 60-byte header of a `width` x `height` image of `format` whose rows are padded to a
+/// multiple of `quantum`; returns the padded row length (the stride YARP reads rows at).
+/// `version` chooses the form of the quantum slot (YARP 3: `quantum | 1 << 16`, i.e.
+/// `topIsLow` set; YARP 4: `quantum`). `header` is cleared first.
 ///
 /// # Errors
 ///
-/// [`WireError::BadImage`] when `quantum` is 0 or above [`MAX_QUANTUM`],
-/// `row_bytes` is shorter than a row of pixels, `rows` is too short, or the
-/// image is too large for YARP's 32-bit sizes.
-#[allow(clippy::too_many_arguments)]
-pub fn encode_image(
+/// [`WireError::BadImage`] when `quantum` is 0 or above [`MAX_QUANTUM`], or the image is
+/// too large for YARP's 32-bit sizes.
+pub fn encode_image_header(
     format: PixelFormat,
     width: u32,
     height: u32,
-    rows: &[u8],
-    row_bytes: usize,
     quantum: u32,
     version: YarpVersion,
     header: &mut Vec<u8>,
-    pixels: &mut Vec<u8>,
-) -> Result<(), WireError> {
+) -> Result<usize, WireError> {
     header.clear();
-    pixels.clear();
     if quantum == 0 || quantum > MAX_QUANTUM {
         return Err(WireError::BadImage(format!(
             "quantum {quantum} is not in 1..={MAX_QUANTUM}"
@@ -192,24 +182,6 @@ pub fn encode_image(
     let stride = padded(packed, quantum as usize).ok_or_else(too_large)?;
     let img_size = stride.checked_mul(h).ok_or_else(too_large)?;
     let img_size_i = i32::try_from(img_size).map_err(|_| too_large())?;
-    if row_bytes < packed {
-        return Err(WireError::BadImage(format!(
-            "rows of {row_bytes} bytes are shorter than {width} pixels of {depth} bytes"
-        )));
-    }
-    if h > 0 {
-        let needed = (h - 1)
-            .checked_mul(row_bytes)
-            .and_then(|n| n.checked_add(packed))
-            .ok_or_else(too_large)?;
-        if rows.len() < needed {
-            return Err(WireError::BadImage(format!(
-                "{} bytes of rows given, {needed} needed",
-                rows.len()
-            )));
-        }
-    }
-
     let quantum_slot = match version {
         YarpVersion::V3 => quantum | (1 << 16),
         YarpVersion::V4 => quantum,
@@ -235,15 +207,63 @@ pub fn encode_image(
     for f in fields {
         header.extend_from_slice(&f.to_le_bytes());
     }
+    Ok(stride)
+}
 
-    pixels.reserve(img_size);
+/// Header + padded pixels of one image, ready to be sent as two blocks.
+///
+/// `rows` holds `height` rows, `row_bytes` apart, each starting with `width *
+/// format.bytes_per_pixel()` pixel bytes (the last row may end right after
+/// its pixels). `header` receives the 60-byte header ([`encode_image_header`]) and
+/// `pixels` the rows, each padded with zeros to a multiple of `quantum`; both are cleared
+/// first. Rows already `row_bytes` = the stride apart need no copy: send `rows` as the
+/// pixel block after [`encode_image_header`] instead.
+///
+/// # Errors
+///
+/// As [`encode_image_header`], and [`WireError::BadImage`] when `row_bytes` is shorter
+/// than a row of pixels or `rows` is too short.
+#[allow(clippy::too_many_arguments)]
+pub fn encode_image(
+    format: PixelFormat,
+    width: u32,
+    height: u32,
+    rows: &[u8],
+    row_bytes: usize,
+    quantum: u32,
+    version: YarpVersion,
+    header: &mut Vec<u8>,
+    pixels: &mut Vec<u8>,
+) -> Result<(), WireError> {
+    pixels.clear();
+    let stride = encode_image_header(format, width, height, quantum, version, header)?;
+    let depth = format.bytes_per_pixel();
+    // Both fit in usize: the header was encoded.
+    let (packed, h) = (width as usize * depth, height as usize);
+    if row_bytes < packed {
+        return Err(WireError::BadImage(format!(
+            "rows of {row_bytes} bytes are shorter than {width} pixels of {depth} bytes"
+        )));
+    }
+    if h > 0 {
+        let needed = (h - 1)
+            .checked_mul(row_bytes)
+            .and_then(|n| n.checked_add(packed))
+            .ok_or_else(|| WireError::BadImage(format!("a {width}x{height} image is too large")))?;
+        if rows.len() < needed {
+            return Err(WireError::BadImage(format!(
+                "{} bytes of rows given, {needed} needed",
+                rows.len()
+            )));
+        }
+    }
+    pixels.reserve(stride * h);
     if packed > 0 {
         for row in rows.chunks(row_bytes.max(1)).take(h) {
             pixels.extend_from_slice(&row[..packed]);
             pixels.resize(pixels.len() + (stride - packed), 0);
         }
     }
-    debug_assert_eq!(pixels.len(), img_size);
     Ok(())
 }
 

@@ -16,7 +16,6 @@
 
 use std::fs;
 use std::io::Read as _;
-use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -24,11 +23,11 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, bail, ensure};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use iolite_ports::{Context, Domain, Image, MessageKind, ModuleName, PixelFormat, Qos, now_stamp};
-use rand::Rng as _;
+use iolite_yarp::programs::{YarpEnv, YarpInstall, free_port_range};
 use serde_json::json;
 
 use crate::cli::BenchYarpArgs;
-use crate::command::process::ModuleProcess;
+use crate::command::process::{ModuleProcess, stop_child};
 use crate::command::quantile::{nearest_rank, sorted};
 
 /// Images at the start of a run that are not measured (as the C++ receiver's `--warmup`).
@@ -61,9 +60,9 @@ pub fn run(args: &BenchYarpArgs) -> anyhow::Result<ExitCode> {
         .prefix("iolite-bench-yarp-")
         .tempdir()
         .context("cannot create a temporary folder")?;
-    let yarp = yarp_prefix(args.yarp.as_deref(), scratch.path())?;
+    let install = yarp_install(args.yarp.as_deref(), scratch.path())?;
     let bin = scratch.path().join("bin");
-    build_programs(&yarp, &bin)?;
+    build_programs(install.prefix(), &bin)?;
     let plan = Plan {
         width,
         height,
@@ -72,7 +71,7 @@ pub fn run(args: &BenchYarpArgs) -> anyhow::Result<ExitCode> {
         version: args.yarp_version,
         quiet: args.json,
     };
-    let yarp_env = YarpEnv::new(&yarp, scratch.path())?;
+    let yarp_env = BenchEnv::new(install, scratch.path())?;
     let server = start_server(&yarp_env)?;
     let baseline = run_baseline(&plan, &yarp_env, &bin)?;
     let bridged = run_bridge(&plan, &yarp_env, &bin)?;
@@ -148,9 +147,9 @@ impl Plan {
 // The YARP install, the C++ programs, the name server
 // ------------------------------------------------------------------------------------------
 
-/// The YARP install prefix: `given` (a prefix or a tarball unpacked into `scratch`), or the
+/// The YARP install: `given` (a prefix, or a tarball unpacked into `scratch`), or the
 /// default tarball.
-fn yarp_prefix(given: Option<&Path>, scratch: &Path) -> anyhow::Result<PathBuf> {
+fn yarp_install(given: Option<&Path>, scratch: &Path) -> anyhow::Result<YarpInstall> {
     let path = match given {
         Some(p) => p.to_owned(),
         None => {
@@ -169,56 +168,22 @@ fn yarp_prefix(given: Option<&Path>, scratch: &Path) -> anyhow::Result<PathBuf> 
                 })?
         }
     };
-    let prefix = if path.is_dir() {
-        path
+    let install = if path.is_dir() {
+        YarpInstall::at(&fs::canonicalize(&path)?)?
     } else if path.is_file() {
-        unpack(&path, &scratch.join("yarp"))?
+        YarpInstall::unpack(&path, &scratch.join("yarp"))?
     } else {
         bail!(
             "--yarp {}: no such file or folder (a YARP prefix or .tar.gz)",
             path.display()
         );
     };
-    for needed in ["bin/yarpserver", "bin/yarp", "include/yarp/os/Network.h"] {
-        ensure!(
-            prefix.join(needed).exists(),
-            "{} has no {needed}: not a YARP install (pass a prefix with bin/, lib/ and include/, or a YARP .tar.gz)",
-            prefix.display()
-        );
-    }
-    fs::canonicalize(&prefix).with_context(|| format!("cannot resolve {}", prefix.display()))
-}
-
-/// Unpacks the tarball `file` into `into`; the YARP prefix in it (the folder with `bin/`).
-fn unpack(file: &Path, into: &Path) -> anyhow::Result<PathBuf> {
-    fs::create_dir_all(into)?;
-    let out = Command::new("tar")
-        .arg("xzf")
-        .arg(file)
-        .arg("-C")
-        .arg(into)
-        .output()
-        .context("cannot run tar to unpack the YARP tarball")?;
     ensure!(
-        out.status.success(),
-        "cannot unpack {} ({}): {}",
-        file.display(),
-        out.status,
-        String::from_utf8_lossy(&out.stderr).trim()
+        install.prefix().join("include/yarp/os/Network.h").is_file(),
+        "{} has no include/yarp/os/Network.h: the C++ sender and receiver need YARP's headers",
+        install.prefix().display()
     );
-    if into.join("bin").is_dir() {
-        return Ok(into.to_owned());
-    }
-    for entry in fs::read_dir(into)? {
-        let dir = entry?.path();
-        if dir.join("bin").is_dir() {
-            return Ok(dir);
-        }
-    }
-    bail!(
-        "{} holds no YARP install (no folder with bin/)",
-        file.display()
-    )
+    Ok(install)
 }
 
 /// `scripts/bench/build-yarp-bench.sh`, from the current folder or the source tree.
@@ -267,44 +232,27 @@ fn build_programs(yarp: &Path, out: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The environment of every YARP program of the run.
-struct YarpEnv {
-    prefix: PathBuf,
+/// The run's folder and the environment of its YARP programs.
+struct BenchEnv {
+    yarp: YarpEnv,
     scratch: PathBuf,
-    port: u16,
-    vars: Vec<(&'static str, String)>,
 }
 
-impl YarpEnv {
+impl BenchEnv {
     /// A name server port and a `YARP_CONFIG_HOME` of the run's own, under `scratch`.
-    fn new(prefix: &Path, scratch: &Path) -> anyhow::Result<Self> {
-        let port = free_port_range()?;
-        let config = scratch.join("yarp-config");
-        let data = scratch.join("yarp-data");
-        fs::create_dir_all(&config)?;
-        fs::create_dir_all(&data)?;
-        fs::write(config.join("yarp.conf"), format!("127.0.0.1 {port} yarp\n"))?;
-        let path = |p: &Path| p.to_string_lossy().into_owned();
+    fn new(install: YarpInstall, scratch: &Path) -> anyhow::Result<Self> {
+        let port = free_port_range(PORT_RANGE)
+            .with_context(|| format!("no free range of {PORT_RANGE} TCP ports on 127.0.0.1"))?;
         Ok(Self {
-            prefix: prefix.to_owned(),
+            yarp: YarpEnv::new(install, scratch, port)?,
             scratch: scratch.to_owned(),
-            port,
-            vars: vec![
-                ("YARP_CONFIG_HOME", path(&config)),
-                ("YARP_DATA_HOME", path(&data)),
-                ("YARP_DATA_DIRS", path(&prefix.join("share/yarp"))),
-                ("YARP_IP", "127.0.0.1".into()),
-                ("YARP_COLORED_OUTPUT", "0".into()),
-            ],
         })
     }
 
     /// A command for `program` with the YARP environment, run in the scratch folder.
     fn command(&self, program: &Path) -> Command {
-        let mut cmd = Command::new(program);
-        cmd.envs(self.vars.iter().map(|(k, v)| (*k, v.as_str())))
-            .current_dir(&self.scratch)
-            .stdin(Stdio::null());
+        let mut cmd = self.yarp.command(program);
+        cmd.current_dir(&self.scratch).stdin(Stdio::null());
         cmd
     }
 
@@ -312,20 +260,6 @@ impl YarpEnv {
     fn log(&self, name: &str) -> PathBuf {
         self.scratch.join(format!("{name}.log"))
     }
-}
-
-/// A random port in 30000-60000 with the [`PORT_RANGE`] ports above it free on loopback.
-fn free_port_range() -> anyhow::Result<u16> {
-    let mut rng = rand::rng();
-    for _ in 0..100 {
-        let base: u16 = rng.random_range(30000..=60000 - PORT_RANGE);
-        let all_free =
-            (base..base + PORT_RANGE).all(|p| TcpListener::bind(("127.0.0.1", p)).is_ok());
-        if all_free {
-            return Ok(base);
-        }
-    }
-    bail!("no free range of {PORT_RANGE} TCP ports found in 30000-60000 on 127.0.0.1")
 }
 
 /// A process of the run; stopped (SIGTERM, then SIGKILL) when dropped.
@@ -403,23 +337,9 @@ impl Guarded {
 
     /// SIGTERM, then SIGKILL after two seconds.
     fn stop(&mut self) {
-        let Some(mut child) = self.child.take() else {
-            return;
-        };
-        if let Ok(pid) = i32::try_from(child.id()) {
-            // SAFETY: plain kill(2) on the pid of a child this process started and still owns
-            // (not yet reaped, so the pid cannot have been reused).
-            unsafe { libc::kill(pid, libc::SIGTERM) };
+        if let Some(mut child) = self.child.take() {
+            stop_child(&mut child, Duration::from_secs(2));
         }
-        let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(2) {
-            if let Ok(Some(_)) = child.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = child.kill();
-        let _ = child.wait();
     }
 }
 
@@ -430,35 +350,17 @@ impl Drop for Guarded {
 }
 
 /// Starts `yarpserver` on the run's port and waits until it answers.
-fn start_server(env: &YarpEnv) -> anyhow::Result<Guarded> {
-    let mut cmd = env.command(&env.prefix.join("bin/yarpserver"));
-    cmd.args(["--read", "--socket", &env.port.to_string()]);
+fn start_server(env: &BenchEnv) -> anyhow::Result<Guarded> {
+    let mut cmd = env.yarp.server_command();
+    cmd.current_dir(&env.scratch).stdin(Stdio::null());
     let mut server = Guarded::spawn("yarpserver", cmd, env.log("yarpserver"), false)?;
-    let start = Instant::now();
-    loop {
-        // `yarp exists /root` exits 0 once the name server answers (`yarp wait` exits 1 in
-        // 3.12 even on success).
-        let up = env
-            .command(&env.prefix.join("bin/yarp"))
-            .args(["exists", "/root"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success());
-        if up {
-            return Ok(server);
-        }
-        if let Some(status) = server.exited() {
-            bail!(
-                "yarpserver ended during start-up ({status}){}",
-                server.log_tail()
-            );
-        }
-        if start.elapsed() > Duration::from_secs(20) {
-            bail!("yarpserver did not answer within 20 s{}", server.log_tail());
-        }
-        std::thread::sleep(Duration::from_millis(100));
+    let up = env
+        .yarp
+        .wait_for_server(Duration::from_secs(20), || server.exited().is_none());
+    if let Err(e) = up {
+        bail!("{e}{}", server.log_tail());
     }
+    Ok(server)
 }
 
 // ------------------------------------------------------------------------------------------
@@ -492,7 +394,7 @@ impl Latency {
 }
 
 /// Starts the sender.
-fn start_sender(plan: &Plan, env: &YarpEnv, bin: &Path, run: &str) -> anyhow::Result<Guarded> {
+fn start_sender(plan: &Plan, env: &BenchEnv, bin: &Path, run: &str) -> anyhow::Result<Guarded> {
     let mut cmd = env.command(&bin.join("yarp_image_sender"));
     cmd.args(plan.sender_args());
     Guarded::spawn(
@@ -504,7 +406,7 @@ fn start_sender(plan: &Plan, env: &YarpEnv, bin: &Path, run: &str) -> anyhow::Re
 }
 
 /// YARP to YARP: the C++ receiver's own quantiles.
-fn run_baseline(plan: &Plan, env: &YarpEnv, bin: &Path) -> anyhow::Result<Latency> {
+fn run_baseline(plan: &Plan, env: &BenchEnv, bin: &Path) -> anyhow::Result<Latency> {
     let mut cmd = env.command(&bin.join("yarp_image_receiver"));
     let timeout = plan.run_timeout();
     cmd.args(["--name", "/bench/img:i", "--from", PORT])
@@ -567,7 +469,7 @@ fn run_baseline(plan: &Plan, env: &YarpEnv, bin: &Path) -> anyhow::Result<Latenc
 }
 
 /// Through the bridge, in a private iolite domain released at the end.
-fn run_bridge(plan: &Plan, env: &YarpEnv, bin: &Path) -> anyhow::Result<Latency> {
+fn run_bridge(plan: &Plan, env: &BenchEnv, bin: &Path) -> anyhow::Result<Latency> {
     let domain = Domain::named(&format!("benchyarp{}", std::process::id()))?;
     let result = bridge_in(&domain, plan, env, bin);
     // SAFETY: the domain is private to this run (named after this process id); the bridge
@@ -579,7 +481,7 @@ fn run_bridge(plan: &Plan, env: &YarpEnv, bin: &Path) -> anyhow::Result<Latency>
     result
 }
 
-fn bridge_in(domain: &Domain, plan: &Plan, env: &YarpEnv, bin: &Path) -> anyhow::Result<Latency> {
+fn bridge_in(domain: &Domain, plan: &Plan, env: &BenchEnv, bin: &Path) -> anyhow::Result<Latency> {
     let ctx = Context::new(
         ModuleName::new(&format!("/iolite/benchyarp{}", std::process::id()))?,
         domain.clone(),
@@ -595,8 +497,9 @@ fn bridge_in(domain: &Domain, plan: &Plan, env: &YarpEnv, bin: &Path) -> anyhow:
     fs::write(
         &settings,
         format!(
-            "(yarp_server: Some(\"127.0.0.1:{}\"), yarp_version: {}, import: [\"{PORT}\"])\n",
-            env.port, plan.version
+            "(yarp_server: Some(\"{}\"), yarp_version: {}, import: [\"{PORT}\"])\n",
+            env.yarp.server_addr(),
+            plan.version
         ),
     )?;
     let mut bridge = ModuleProcess::new(

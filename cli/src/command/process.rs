@@ -63,28 +63,10 @@ impl ModuleProcess {
         let Some(mut child) = self.child.take() else {
             return;
         };
-        if let Ok(pid) = i32::try_from(child.id()) {
-            // SAFETY: plain kill(2) on the pid of a child this process started and still owns.
-            unsafe { libc::kill(pid, libc::SIGTERM) };
-        }
-        let start = Instant::now();
-        loop {
-            match child.try_wait() {
-                Ok(Some(status)) => {
-                    self.state = format!("stopped ({status})");
-                    return;
-                }
-                Ok(None) if start.elapsed() < grace => {
-                    std::thread::sleep(Duration::from_millis(20))
-                }
-                _ => {
-                    let _ = child.kill();
-                    let _ = child.wait();
-                    self.state = "killed (did not stop on SIGTERM)".into();
-                    return;
-                }
-            }
-        }
+        self.state = match stop_child(&mut child, grace) {
+            Some(status) => format!("stopped ({status})"),
+            None => "killed (did not stop on SIGTERM)".into(),
+        };
     }
 
     /// Waits until `ports` exist in `domain`; false (with the reason in [`Self::state`]) if
@@ -124,6 +106,28 @@ impl ModuleProcess {
 impl Drop for ModuleProcess {
     fn drop(&mut self) {
         self.stop(Duration::from_secs(3));
+    }
+}
+
+/// Stops `child`: SIGTERM, then SIGKILL when it has not ended after `grace`. The exit
+/// status when it ended on SIGTERM, `None` when it had to be killed.
+pub fn stop_child(child: &mut Child, grace: Duration) -> Option<ExitStatus> {
+    if let Ok(pid) = i32::try_from(child.id()) {
+        // SAFETY: plain kill(2) on the pid of a child this process started and still owns
+        // (not yet reaped, so the pid cannot have been reused).
+        unsafe { libc::kill(pid, libc::SIGTERM) };
+    }
+    let start = Instant::now();
+    loop {
+        match child.try_wait() {
+            Ok(Some(status)) => return Some(status),
+            Ok(None) if start.elapsed() < grace => std::thread::sleep(Duration::from_millis(20)),
+            _ => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return None;
+            }
+        }
     }
 }
 

@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use iolite_grasp::{Arm, GraspPlan, GraspSettings, Hand, RankedGrasp, plan, raw_grasp_poses};
-use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, reply_to};
+use iolite_ports::{Bottle, Context, Module, ModuleError, Reply, Value, reply_to};
 use iolite_robots::Version;
 use iolite_robots::math::pose_to_wire;
 use iolite_superquadric::Superquadric;
@@ -250,10 +250,6 @@ impl Module for GraspModule {
 
     fn period(&self) -> Option<Duration> {
         None
-    }
-
-    fn update(&mut self, _ctx: &Context) -> Result<Flow, ModuleError> {
-        Ok(Flow::Continue)
     }
 
     fn respond(&mut self, _ctx: &Context, command: &Bottle) -> Reply {

@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, Vocab, reply_to};
+use iolite_ports::{Bottle, Context, Module, ModuleError, Reply, Value, Vocab, reply_to};
 use iolite_robots::{Part, Version};
 use serde::{Deserialize, Serialize};
 
@@ -235,10 +235,6 @@ impl Module for SolverModule {
 
     fn period(&self) -> Option<Duration> {
         None
-    }
-
-    fn update(&mut self, _ctx: &Context) -> Result<Flow, ModuleError> {
-        Ok(Flow::Continue)
     }
 
     fn respond(&mut self, _ctx: &Context, command: &Bottle) -> Reply {

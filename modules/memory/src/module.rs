@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, reply_to};
+use iolite_ports::{Bottle, Context, Module, ModuleError, Reply, Value, reply_to};
 use serde::{Deserialize, Serialize};
 
 use crate::database::{Database, ID, Id, Property};
@@ -166,10 +166,6 @@ impl Module for MemoryModule {
 
     fn period(&self) -> Option<Duration> {
         None
-    }
-
-    fn update(&mut self, _ctx: &Context) -> Result<Flow, ModuleError> {
-        Ok(Flow::Continue)
     }
 
     fn respond(&mut self, _ctx: &Context, command: &Bottle) -> Reply {

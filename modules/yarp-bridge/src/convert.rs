@@ -1,10 +1,13 @@
 //! Messages between YARP's wire forms and iolite's port types.
 
 use iolite_ports::{
-    Blobs, Bottle, BottleHeader, BottleText, Cloud, Envelope, Image, ImageHeader, ImageInfo,
-    Joints, JointsHeader, MessageKind, PixelFormat, Received, Value, blobs_bottle,
+    Bottle, BottleText, Cloud, Envelope, Image, ImageHeader, ImageInfo, Joints, MessageKind,
+    PixelFormat, Received, Value,
 };
-use iolite_yarp::{Item, WireImage, YarpVersion, encode_bottle, encode_image, items_from_bottle};
+use iolite_yarp::{
+    Item, WireImage, YarpVersion, encode_bottle, encode_image, encode_image_header,
+    items_from_bottle,
+};
 
 /// The iolite kind a YARP message is republished as: images as [`Image`], Bottles of
 /// numbers only (a `yarp::sig::Vector`, a control board's `state:o`) as [`Joints`], any
@@ -12,17 +15,20 @@ use iolite_yarp::{Item, WireImage, YarpVersion, encode_bottle, encode_image, ite
 pub fn kind_of(content: &iolite_yarp::Content) -> MessageKind {
     match content {
         iolite_yarp::Content::Image(_) => MessageKind::Image,
-        iolite_yarp::Content::Bottle(items)
-            if !items.is_empty() && items.iter().all(|i| number(i).is_some()) =>
-        {
-            MessageKind::Joints
-        }
+        iolite_yarp::Content::Bottle(items) if numbers(items).is_some() => MessageKind::Joints,
         iolite_yarp::Content::Bottle(_) => MessageKind::Bottle,
     }
 }
 
+/// The values of a Bottle of numbers only, `None` for an empty one or one holding anything
+/// else.
+pub fn numbers(items: &[Item]) -> Option<Vec<f64>> {
+    let values: Option<Vec<f64>> = items.iter().map(number).collect();
+    values.filter(|v| !v.is_empty())
+}
+
 /// The value of a numeric item.
-pub fn number(item: &Item) -> Option<f64> {
+fn number(item: &Item) -> Option<f64> {
     match *item {
         Item::Int8(v) => Some(f64::from(v)),
         Item::Int16(v) => Some(f64::from(v)),
@@ -42,113 +48,87 @@ pub fn image_header(image: &WireImage, envelope: Envelope) -> ImageHeader {
     )
 }
 
-/// A message ready for a YARP output port: its payload blocks.
+/// The buffers a YARP output port's messages are encoded into, kept from one message to
+/// the next.
 #[derive(Debug, Default)]
 pub struct WireMessage {
-    /// First block (the Bottle, or the image header).
-    pub head: Vec<u8>,
-    /// Second block (the image's pixels; empty for Bottles).
-    pub body: Vec<u8>,
+    head: Vec<u8>,
+    body: Vec<u8>,
 }
 
 impl WireMessage {
-    /// The blocks to send.
-    pub fn blocks(&self) -> Vec<&[u8]> {
-        if self.body.is_empty() {
-            vec![&self.head]
-        } else {
-            vec![&self.head, &self.body]
+    /// The blocks of an iolite image as `yarp::sig::Image` (rows padded to 8 bytes): the
+    /// header, then the rows straight from shared memory when they already are padded as
+    /// YARP pads them (no copy), else a padded copy.
+    ///
+    /// # Errors
+    /// A message when the header and the payload disagree.
+    pub fn image<'a>(
+        &'a mut self,
+        m: &'a Received<Image>,
+        version: YarpVersion,
+    ) -> Result<[&'a [u8]; 2], String> {
+        let h = m.header();
+        let format = PixelFormat::from_code(h.format)
+            .ok_or_else(|| format!("unknown pixel format {}", h.format))?;
+        let quantum = iolite_yarp::wire_image::DEFAULT_QUANTUM;
+        let stride =
+            encode_image_header(format, h.width, h.height, quantum, version, &mut self.head)
+                .map_err(|e| e.to_string())?;
+        let size = stride * h.height as usize;
+        if h.row_bytes as usize == stride && m.payload().len() >= size {
+            return Ok([&self.head, &m.payload()[..size]]);
         }
+        encode_image(
+            format,
+            h.width,
+            h.height,
+            m.payload(),
+            h.row_bytes as usize,
+            quantum,
+            version,
+            &mut self.head,
+            &mut self.body,
+        )
+        .map_err(|e| e.to_string())?;
+        Ok([&self.head, &self.body])
     }
 
-    fn bottle(&mut self, bottle: &Bottle, version: YarpVersion) {
+    /// The block of a Bottle.
+    pub fn bottle(&mut self, bottle: &Bottle, version: YarpVersion) -> [&[u8]; 1] {
         self.head.clear();
-        self.body.clear();
         encode_bottle(&items_from_bottle(bottle), version, &mut self.head);
+        [&self.head]
     }
 }
 
-/// Encodes an iolite image for YARP (`yarp::sig::Image`, rows padded to 8 bytes).
-///
-/// # Errors
-/// A message when the header and the payload disagree.
-pub fn encode_iolite_image(
-    m: &Received<Image>,
-    version: YarpVersion,
-    out: &mut WireMessage,
-) -> Result<(), String> {
-    let h = m.header();
-    let format = PixelFormat::from_code(h.format)
-        .ok_or_else(|| format!("unknown pixel format {}", h.format))?;
-    encode_image(
-        format,
-        h.width,
-        h.height,
-        m.payload(),
-        h.row_bytes as usize,
-        iolite_yarp::wire_image::DEFAULT_QUANTUM,
-        version,
-        &mut out.head,
-        &mut out.body,
-    )
-    .map_err(|e| e.to_string())
+/// Joints as a `yarp::sig::Vector` (a Bottle of floats).
+pub fn joints_bottle(m: &Received<Joints>) -> Bottle {
+    m.payload().iter().map(|&v| Value::Float(v)).collect()
 }
 
-/// Encodes joints as a `yarp::sig::Vector` (a Bottle of float64).
-pub fn encode_joints(m: &Received<Joints>, version: YarpVersion, out: &mut WireMessage) {
-    let values = m.payload().iter().map(|&v| Value::Float(v));
-    out.bottle(&values.fold(Bottle::new(), Bottle::with), version);
-}
-
-/// Encodes a Bottle text message.
+/// A Bottle text message's Bottle.
 ///
 /// # Errors
 /// A message when the text is not a Bottle.
-pub fn encode_text(
-    m: &Received<BottleText>,
-    version: YarpVersion,
-    out: &mut WireMessage,
-) -> Result<(), String> {
+pub fn text_bottle(m: &Received<BottleText>) -> Result<Bottle, String> {
     let text =
         std::str::from_utf8(m.payload()).map_err(|_| "the Bottle text is not UTF-8".to_owned())?;
-    let bottle = Bottle::parse(text).map_err(|e| format!("{text:?}: {e}"))?;
-    out.bottle(&bottle, version);
-    Ok(())
+    Bottle::parse(text).map_err(|e| format!("{text:?}: {e}"))
 }
 
-/// Encodes a blob list in lbpExtract's form `((tlx tly brx bry id) ...)`.
-pub fn encode_blobs(m: &Received<Blobs>, version: YarpVersion, out: &mut WireMessage) {
-    out.bottle(&blobs_bottle(m.payload()), version);
-}
-
-/// Encodes a cloud as a Bottle of `(x y z r g b)` points.
-pub fn encode_cloud(m: &Received<Cloud>, version: YarpVersion, out: &mut WireMessage) {
-    let points = m.payload().iter().map(|p| {
-        Value::List(
-            Bottle::new()
-                .with(Value::Float(f64::from(p.x)))
-                .with(Value::Float(f64::from(p.y)))
-                .with(Value::Float(f64::from(p.z)))
-                .with(Value::Int(i64::from(p.r)))
-                .with(Value::Int(i64::from(p.g)))
-                .with(Value::Int(i64::from(p.b))),
-        )
-    });
-    out.bottle(&points.fold(Bottle::new(), Bottle::with), version);
-}
-
-/// The Bottle text and envelope header of a Bottle to republish.
-pub fn bottle_text(items: &[Item], envelope: Envelope) -> (BottleHeader, String) {
-    (
-        BottleHeader { envelope },
-        iolite_yarp::items_to_bottle(items).to_string(),
-    )
-}
-
-/// The joints header and values of a numeric Bottle.
-pub fn joints(items: &[Item], envelope: Envelope) -> (JointsHeader, Vec<f64>) {
-    (
-        JointsHeader { envelope },
-        items.iter().filter_map(number).collect(),
-    )
+/// A cloud as a Bottle of `(x y z r g b)` points.
+pub fn cloud_bottle(m: &Received<Cloud>) -> Bottle {
+    m.payload()
+        .iter()
+        .map(|p| {
+            Value::List(
+                [p.x, p.y, p.z]
+                    .map(|v| Value::Float(f64::from(v)))
+                    .into_iter()
+                    .chain([p.r, p.g, p.b].map(|c| Value::Int(i64::from(c))))
+                    .collect(),
+            )
+        })
+        .collect()
 }

@@ -9,8 +9,9 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use iolite_ports::{
-    Blobs, Bottle, BottleText, Cloud, Context, Domain, Envelope, Image, Joints, MessageKind,
-    ModuleName, PortRole, Publisher, RpcClient, RpcServer, Subscriber, Value, nack,
+    Blobs, Bottle, BottleHeader, BottleText, Cloud, Context, Domain, Image, Joints, JointsHeader,
+    MessageKind, ModuleName, PortRole, Publisher, RpcClient, RpcServer, Subscriber, Value,
+    blobs_bottle, nack,
 };
 use iolite_yarp::{
     Content, Delivery, InputPort, NameServer, OutputPort, RpcServerPort, YarpError, YarpVersion,
@@ -22,7 +23,7 @@ use crate::convert::{self, WireMessage};
 pub const RETRY: Duration = Duration::from_secs(1);
 
 /// How long a link's loop waits for data before checking its connections.
-const POLL: Duration = Duration::from_millis(100);
+pub const POLL: Duration = Duration::from_millis(100);
 
 /// How long an RPC through the bridge may take.
 const RPC_TIMEOUT: Duration = Duration::from_secs(10);
@@ -212,15 +213,18 @@ impl Republisher {
             (Self::Image(p), Content::Image(image)) => {
                 p.publish(convert::image_header(image, envelope), &image.pixels)
             }
-            (Self::Joints(p), Content::Bottle(items))
-                if convert::kind_of(&d.content) == MessageKind::Joints =>
-            {
-                let (h, values) = convert::joints(items, envelope);
-                p.publish(h, &values)
-            }
+            (Self::Joints(p), Content::Bottle(items)) => match convert::numbers(items) {
+                Some(values) => p.publish(JointsHeader { envelope }, &values),
+                None => {
+                    return Err(format!(
+                        "{} sent a Bottle that is not numbers only; dropped",
+                        d.sender
+                    ));
+                }
+            },
             (Self::Text(p), Content::Bottle(items)) => {
-                let (h, text) = convert::bottle_text(items, envelope);
-                p.publish(h, text.as_bytes())
+                let text = iolite_yarp::items_to_bottle(items).to_string();
+                p.publish(BottleHeader { envelope }, text.as_bytes())
             }
             _ => {
                 return Err(format!(
@@ -249,7 +253,7 @@ pub fn import(env: LinkEnv, source: String, link: LinkHandle) {
     while !link.stopping() {
         if checked.elapsed() >= RETRY {
             checked = Instant::now();
-            keep_importing(&input, &source, &link);
+            report(&link, keep_receiving(&input, &[&source]));
         }
         let Some(d) = input.receive(POLL) else {
             continue;
@@ -271,22 +275,35 @@ pub fn import(env: LinkEnv, source: String, link: LinkHandle) {
     }
 }
 
-/// Reconnects an import whose source is not sending, and re-registers its port.
-fn keep_importing(input: &InputPort, source: &str, link: &LinkHandle) {
-    if let Err(e) = input.ensure_registered() {
-        link.problem(format!("name server: {e}"));
-        return;
+/// Keeps `input` registered and receiving from every one of `sources`: asks a source that
+/// is not sending to connect again. The first failure, as a reason.
+pub fn keep_receiving(input: &InputPort, sources: &[&str]) -> Result<(), String> {
+    input
+        .ensure_registered()
+        .map_err(|e| format!("name server: {e}"))?;
+    let senders = input.senders();
+    for &source in sources {
+        if senders.iter().any(|s| s == source) {
+            continue;
+        }
+        match input.connect_from(source) {
+            Ok(()) => {}
+            Err(YarpError::UnknownPort(_)) => {
+                return Err(format!(
+                    "waiting for {source} to appear on the YARP network"
+                ));
+            }
+            Err(e) => return Err(format!("cannot connect from {source}: {e}")),
+        }
     }
-    if input.senders().iter().any(|s| s == source) {
-        link.connected();
-        return;
-    }
-    match input.connect_from(source) {
+    Ok(())
+}
+
+/// Records the outcome of [`keep_receiving`] on the link.
+pub fn report(link: &LinkHandle, outcome: Result<(), String>) {
+    match outcome {
         Ok(()) => link.connected(),
-        Err(YarpError::UnknownPort(_)) => link.problem(format!(
-            "waiting for {source} to appear on the YARP network"
-        )),
-        Err(e) => link.problem(format!("cannot connect from {source}: {e}")),
+        Err(why) => link.problem(why),
     }
 }
 
@@ -331,36 +348,34 @@ impl Reader {
         })
     }
 
-    /// Waits for the next message and encodes it; `None` on timeout.
-    fn next(
+    /// Waits for the next message and sends it to `output`'s readers; how many got it, or
+    /// `None` on timeout.
+    fn forward(
         &self,
         version: YarpVersion,
-        out: &mut WireMessage,
-    ) -> Result<Option<Envelope>, String> {
+        output: &OutputPort,
+        wire: &mut WireMessage,
+    ) -> Result<Option<usize>, String> {
         fn take<M: iolite_ports::Message>(
             s: &Subscriber<M>,
-            encode: impl FnOnce(&iolite_ports::Received<M>) -> Result<(), String>,
-        ) -> Result<Option<Envelope>, String> {
+            send: impl FnOnce(&iolite_ports::Received<M>) -> Result<usize, String>,
+        ) -> Result<Option<usize>, String> {
             match s.receive(Some(POLL)).map_err(|e| e.to_string())? {
-                Some(m) => encode(&m).map(|()| Some(m.envelope())),
+                Some(m) => send(&m).map(Some),
                 None => Ok(None),
             }
         }
+        let mut bottle =
+            |bottle: &Bottle, envelope| output.write(&wire.bottle(bottle, version), Some(envelope));
         match self {
-            Self::Image(s) => take(s, |m| convert::encode_iolite_image(m, version, out)),
-            Self::Joints(s) => take(s, |m| {
-                convert::encode_joints(m, version, out);
-                Ok(())
+            Self::Image(s) => take(s, |m| {
+                let blocks = wire.image(m, version)?;
+                Ok(output.write(&blocks, Some(m.envelope())))
             }),
-            Self::Text(s) => take(s, |m| convert::encode_text(m, version, out)),
-            Self::Blobs(s) => take(s, |m| {
-                convert::encode_blobs(m, version, out);
-                Ok(())
-            }),
-            Self::Cloud(s) => take(s, |m| {
-                convert::encode_cloud(m, version, out);
-                Ok(())
-            }),
+            Self::Joints(s) => take(s, |m| Ok(bottle(&convert::joints_bottle(m), m.envelope()))),
+            Self::Text(s) => take(s, |m| Ok(bottle(&convert::text_bottle(m)?, m.envelope()))),
+            Self::Blobs(s) => take(s, |m| Ok(bottle(&blobs_bottle(m.payload()), m.envelope()))),
+            Self::Cloud(s) => take(s, |m| Ok(bottle(&convert::cloud_bottle(m), m.envelope()))),
         }
     }
 }
@@ -390,13 +405,9 @@ pub fn export(env: LinkEnv, name: String, link: LinkHandle) {
                 link.connected();
             }
         }
-        match reader.next(env.version, &mut wire) {
-            Ok(Some(envelope)) => {
-                if output.write(&wire.blocks(), Some(envelope)) > 0 {
-                    link.passed();
-                }
-            }
-            Ok(None) => {}
+        match reader.forward(env.version, &output, &mut wire) {
+            Ok(Some(readers)) if readers > 0 => link.passed(),
+            Ok(_) => {}
             Err(e) => log::warn!("{name}: message not exported: {e}"),
         }
     }
@@ -410,13 +421,9 @@ pub fn rpc_export(env: LinkEnv, name: String, link: LinkHandle) {
         return;
     };
     let (calls, queue) = mpsc::channel::<Call>();
-    let calls = Mutex::new(calls);
     let handler: iolite_yarp::RpcHandler = Arc::new(move |request| {
         let (tx, rx) = mpsc::channel();
-        let sent = calls
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .send((request, tx));
+        let sent = calls.send((request, tx));
         match sent.ok().and_then(|()| rx.recv_timeout(RPC_TIMEOUT).ok()) {
             Some(reply) => reply,
             None => nack("the bridge did not answer in time"),

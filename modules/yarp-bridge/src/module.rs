@@ -24,7 +24,7 @@ use iolite_yarp::{NameServer, YarpVersion};
 use serde::{Deserialize, Serialize};
 
 use crate::links::{self, Link, LinkEnv};
-use crate::motion::{self, MotionSettings};
+use crate::motion::{MotionSettings, Mover};
 use crate::stereo::{self, StereoImport};
 
 /// What a link of one kind runs: its environment, its port, its handle.
@@ -54,10 +54,7 @@ pub struct BridgeSettings {
 
 /// The module.
 pub struct BridgeModule {
-    ns: NameServer,
-    version: YarpVersion,
-    motion: MotionSettings,
-    from: String,
+    mover: Mover,
     links: Vec<Link>,
 }
 
@@ -77,32 +74,17 @@ impl BridgeModule {
             .ok_or_else(|| format!("{word} needs a part: {word} right (q0 ...) [speed]"))?;
         let q = numbers(cmd.get(2))
             .ok_or_else(|| format!("{word} needs the joints as a list of numbers (degrees)"))?;
-        let speed = match cmd.get(3) {
-            Some(v) => v
-                .as_float()
-                .ok_or_else(|| format!("speed {v} is not a number"))?,
-            None => self.motion.default_speed_deg_s,
-        };
+        let speed = cmd
+            .get(3)
+            .map(|v| {
+                v.as_float()
+                    .ok_or_else(|| format!("speed {v} is not a number"))
+            })
+            .transpose()?;
         if word == "move_arm" {
-            motion::move_arm(
-                &self.ns,
-                self.version,
-                &self.from,
-                &self.motion,
-                &target,
-                &q,
-                speed,
-            )?;
+            self.mover.move_arm(&target, &q, speed)?;
         } else {
-            motion::move_part(
-                &self.ns,
-                self.version,
-                &self.from,
-                &self.motion,
-                &target,
-                &q,
-                speed,
-            )?;
+            self.mover.move_part(&target, &q, speed)?;
         }
         Ok(ack([]))
     }
@@ -157,10 +139,12 @@ impl Module for BridgeModule {
             ns.addr()
         );
         Ok(Self {
-            ns,
-            version: s.yarp_version,
-            motion: s.motion,
-            from: format!("{}/motion", ctx.name()),
+            mover: Mover {
+                ns,
+                yarp: s.yarp_version,
+                from: format!("{}/motion", ctx.name()),
+                settings: s.motion,
+            },
             links,
         })
     }

@@ -1,7 +1,7 @@
 //! Moving the robot: a grasp's joints sent to its control boards in position mode, after
 //! the joint limits and the speed limit are checked.
 
-use iolite_robots::{Part, Version, icub_chain};
+use iolite_robots::{Part, Version, icub_chain, torso_chain_order};
 use iolite_yarp::{ControlBoard, MoveLimits, NameServer, YarpVersion};
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +30,12 @@ impl Default for MotionSettings {
     }
 }
 
+/// The torso's three values of an arm chain posture (pitch roll yaw first) in the torso
+/// board's order (yaw roll pitch before v3): the same reordering as the board to the chain.
+fn torso_board_order(version: Version, chain: &[f64]) -> Vec<f64> {
+    torso_chain_order(version, &[chain[0], chain[1], chain[2]]).to_vec()
+}
+
 /// The arm chain's limits split into the torso board's (board order) and the arm board's.
 fn arm_limits(
     part: Part,
@@ -45,17 +51,10 @@ fn arm_limits(
     if lo.len() != 10 {
         return Err(format!("the arm chain has {} joints, not 10", lo.len()));
     }
-    let torso = |v: &[f64]| -> Vec<f64> {
-        if version.torso_reversed() {
-            vec![v[2], v[1], v[0]]
-        } else {
-            v[..3].to_vec()
-        }
-    };
     Ok((
         MoveLimits {
-            min_deg: torso(&lo),
-            max_deg: torso(&hi),
+            min_deg: torso_board_order(version, &lo),
+            max_deg: torso_board_order(version, &hi),
             max_speed_deg_s: max_speed,
         },
         MoveLimits {
@@ -66,91 +65,85 @@ fn arm_limits(
     ))
 }
 
-/// Moves an arm and the torso to `q_deg`: the 10 joints of iKin's arm chain (torso then
-/// arm), as `cartesian-solver` and `cardinal-points-grasp` give them.
-///
-/// # Errors
-/// The reason the move was refused (nothing is sent to either board then) or failed.
-pub fn move_arm(
-    ns: &NameServer,
-    yarp: YarpVersion,
-    from: &str,
-    settings: &MotionSettings,
-    arm: &str,
-    q_deg: &[f64],
-    speed: f64,
-) -> Result<(), String> {
-    let part = match arm {
-        "right" | "right_arm" => Part::RightArm,
-        "left" | "left_arm" => Part::LeftArm,
-        other => return Err(format!("{other:?} is not an arm (right or left)")),
-    };
-    if q_deg.len() != 10 {
-        return Err(format!(
-            "an arm chain posture is 10 joints (torso pitch roll yaw, then 7 arm), got {}",
-            q_deg.len()
-        ));
-    }
-    let version: Version = settings
-        .version
-        .parse()
-        .map_err(|e: iolite_robots::ModelError| e.to_string())?;
-    let (torso_limits, arm_limits) = arm_limits(part, version, settings.max_speed_deg_s)?;
-    let torso_q: Vec<f64> = if version.torso_reversed() {
-        vec![q_deg[2], q_deg[1], q_deg[0]]
-    } else {
-        q_deg[..3].to_vec()
-    };
-    let side = if part == Part::RightArm {
-        "right_arm"
-    } else {
-        "left_arm"
-    };
-    let mut torso = ControlBoard::open(ns, &format!("{}/torso", settings.robot), from, yarp)
-        .map_err(|e| e.to_string())?;
-    let mut arm_board = ControlBoard::open(ns, &format!("{}/{side}", settings.robot), from, yarp)
-        .map_err(|e| e.to_string())?;
-    // Check both before moving either.
-    let refused = |e: iolite_yarp::YarpError| e.to_string();
-    torso
-        .check_move(&torso_q, speed, &torso_limits)
-        .map_err(refused)?;
-    arm_board
-        .check_move(&q_deg[3..], speed, &arm_limits)
-        .map_err(refused)?;
-    torso
-        .move_to(&torso_q, speed, &torso_limits)
-        .map_err(|e| e.to_string())?;
-    arm_board
-        .move_to(&q_deg[3..], speed, &arm_limits)
-        .map_err(|e| e.to_string())
+/// Moves the robot's parts for the bridge: its name server, YARP release, name and settings.
+#[derive(Debug, Clone)]
+pub struct Mover {
+    /// The robot's name server.
+    pub ns: NameServer,
+    /// Its YARP release.
+    pub yarp: YarpVersion,
+    /// The name this side introduces itself with to the boards.
+    pub from: String,
+    /// Which robot, which limits.
+    pub settings: MotionSettings,
 }
 
-/// Moves the first joints of `<robot>/<part>` to `q_deg`, within the board's own limits.
-///
-/// # Errors
-/// The reason the move was refused or failed.
-pub fn move_part(
-    ns: &NameServer,
-    yarp: YarpVersion,
-    from: &str,
-    settings: &MotionSettings,
-    part: &str,
-    q_deg: &[f64],
-    speed: f64,
-) -> Result<(), String> {
-    let name = if part.starts_with('/') {
-        part.to_owned()
-    } else {
-        format!("{}/{part}", settings.robot)
-    };
-    let mut board = ControlBoard::open(ns, &name, from, yarp).map_err(|e| e.to_string())?;
-    let limits = MoveLimits {
-        min_deg: vec![f64::NEG_INFINITY; board.axes()],
-        max_deg: vec![f64::INFINITY; board.axes()],
-        max_speed_deg_s: settings.max_speed_deg_s,
-    };
-    board
-        .move_to(q_deg, speed, &limits)
-        .map_err(|e| e.to_string())
+fn text(e: iolite_yarp::YarpError) -> String {
+    e.to_string()
+}
+
+impl Mover {
+    fn board(&self, part: &str) -> Result<ControlBoard, String> {
+        let name = if part.starts_with('/') {
+            part.to_owned()
+        } else {
+            format!("{}/{part}", self.settings.robot)
+        };
+        ControlBoard::open(&self.ns, &name, &self.from, self.yarp).map_err(text)
+    }
+
+    /// Moves an arm and the torso to `q_deg`: the 10 joints of iKin's arm chain (torso then
+    /// arm), as `cartesian-solver` and `cardinal-points-grasp` give them; at `speed` or the
+    /// default speed.
+    ///
+    /// # Errors
+    /// The reason the move was refused (nothing is sent to either board then) or failed.
+    pub fn move_arm(&self, arm: &str, q_deg: &[f64], speed: Option<f64>) -> Result<(), String> {
+        let (part, side) = match arm {
+            "right" | "right_arm" => (Part::RightArm, "right_arm"),
+            "left" | "left_arm" => (Part::LeftArm, "left_arm"),
+            other => return Err(format!("{other:?} is not an arm (right or left)")),
+        };
+        if q_deg.len() != 10 {
+            return Err(format!(
+                "an arm chain posture is 10 joints (torso pitch roll yaw, then 7 arm), got {}",
+                q_deg.len()
+            ));
+        }
+        let speed = speed.unwrap_or(self.settings.default_speed_deg_s);
+        let version: Version = self
+            .settings
+            .version
+            .parse()
+            .map_err(|e: iolite_robots::ModelError| e.to_string())?;
+        let (torso_limits, arm_limits) = arm_limits(part, version, self.settings.max_speed_deg_s)?;
+        let torso_q = torso_board_order(version, q_deg);
+        let mut torso = self.board("torso")?;
+        let mut arm_board = self.board(side)?;
+        // Both checked before either moves.
+        let torso_move = torso
+            .check_move(&torso_q, speed, &torso_limits)
+            .map_err(text)?;
+        let arm_move = arm_board
+            .check_move(&q_deg[3..], speed, &arm_limits)
+            .map_err(text)?;
+        torso.execute(&torso_move).map_err(text)?;
+        arm_board.execute(&arm_move).map_err(text)
+    }
+
+    /// Moves the first joints of `<robot>/<part>` (or an absolute part name) to `q_deg`,
+    /// within the board's own limits.
+    ///
+    /// # Errors
+    /// The reason the move was refused or failed.
+    pub fn move_part(&self, part: &str, q_deg: &[f64], speed: Option<f64>) -> Result<(), String> {
+        let mut board = self.board(part)?;
+        let limits = MoveLimits {
+            min_deg: vec![f64::NEG_INFINITY; board.axes()],
+            max_deg: vec![f64::INFINITY; board.axes()],
+            max_speed_deg_s: self.settings.max_speed_deg_s,
+        };
+        let speed = speed.unwrap_or(self.settings.default_speed_deg_s);
+        board.move_to(q_deg, speed, &limits).map_err(text)
+    }
 }

@@ -6,12 +6,12 @@ use std::collections::VecDeque;
 use std::time::Instant;
 
 use iolite_data_player::pairing::{PairingOptions, match_stereo};
-use iolite_ports::{Envelope, ImageInfo, Stereo, StereoHeader, now_stamp};
-use iolite_yarp::{Content, InputPort, WireImage};
+use iolite_ports::{Envelope, ImageInfo, Publisher, Stereo, StereoHeader, now_stamp};
+use iolite_yarp::{Content, Delivery, InputPort, WireImage};
 use serde::{Deserialize, Serialize};
 
-use crate::convert::number;
-use crate::links::{LinkEnv, LinkHandle, RETRY};
+use crate::convert::numbers;
+use crate::links::{LinkEnv, LinkHandle, POLL, RETRY, keep_receiving, report};
 
 /// Which YARP ports make the stereo frames, and where they go.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -50,6 +50,9 @@ impl Default for StereoImport {
 /// How many recent messages of each source are kept for pairing.
 const HISTORY: usize = 8;
 
+/// How many messages may wait in the link's one inbox (four sources, encoders at 100 Hz).
+const INBOX: usize = 32;
+
 /// Recent messages of one source, oldest first.
 struct History<T> {
     stamps: VecDeque<f64>,
@@ -72,16 +75,151 @@ impl<T> History<T> {
         self.stamps.push_back(stamp);
         self.items.push_back(item);
     }
+
+    fn pop_front(&mut self) -> Option<T> {
+        let _ = self.stamps.pop_front();
+        self.items.pop_front()
+    }
 }
 
-/// One source's YARP input port and the port it imports.
-struct Source {
-    role: &'static str,
-    input: InputPort,
-    from: String,
+/// The recent messages of the four sources and how they pair.
+struct Pairing {
+    settings: StereoImport,
+    options: PairingOptions,
+    lefts: History<(Envelope, WireImage)>,
+    rights: History<WireImage>,
+    heads: History<[f64; 6]>,
+    torsos: History<[f64; 3]>,
 }
 
-/// Runs the stereo link until the bridge stops.
+impl Pairing {
+    fn new(settings: StereoImport) -> Self {
+        Self {
+            options: PairingOptions {
+                max_pair_dt: settings.max_pair_dt,
+                max_encoder_dt: settings.max_encoder_dt,
+            },
+            settings,
+            lefts: History::new(),
+            rights: History::new(),
+            heads: History::new(),
+            torsos: History::new(),
+        }
+    }
+
+    /// The YARP ports the link receives from.
+    fn sources(&self) -> Vec<&str> {
+        let s = &self.settings;
+        [
+            Some(&s.left),
+            Some(&s.right),
+            s.head.as_ref(),
+            s.torso.as_ref(),
+        ]
+        .into_iter()
+        .flatten()
+        .map(String::as_str)
+        .collect()
+    }
+
+    /// Files one message by the port it came from.
+    fn take(&mut self, d: Delivery) {
+        let envelope = d.envelope.unwrap_or(Envelope {
+            seq: 0,
+            stamp: now_stamp(),
+        });
+        let s = &self.settings;
+        let from = d.sender.as_str();
+        match d.content {
+            Content::Image(im) if from == s.left => self.lefts.push(envelope.stamp, (envelope, im)),
+            Content::Image(im) if from == s.right => self.rights.push(envelope.stamp, im),
+            Content::Bottle(items)
+                if s.head.as_deref() == Some(from) || s.torso.as_deref() == Some(from) =>
+            {
+                let v = numbers(&items).unwrap_or_default();
+                if s.head.as_deref() == Some(from) && v.len() >= 6 {
+                    self.heads
+                        .push(envelope.stamp, std::array::from_fn(|k| v[k]));
+                } else if s.torso.as_deref() == Some(from) && v.len() >= 3 {
+                    self.torsos
+                        .push(envelope.stamp, std::array::from_fn(|k| v[k]));
+                } else {
+                    log::warn!("{from}: {} numbers is too few; ignored", v.len());
+                }
+            }
+            _ => log::warn!("{from}: a message of another kind than expected; ignored"),
+        }
+    }
+
+    /// Publishes every left image that has its right image (and encoders) by now; drops
+    /// those that cannot have one any more.
+    fn publish(&mut self, publisher: &Publisher<Stereo>, link: &LinkHandle) {
+        let right_stamps: Vec<f64> = self.rights.stamps.iter().copied().collect();
+        let head_stamps: Vec<f64> = self.heads.stamps.iter().copied().collect();
+        let torso_stamps: Vec<f64> = self.torsos.stamps.iter().copied().collect();
+        let newest_right = right_stamps.last().copied().unwrap_or(f64::NEG_INFINITY);
+        while let Some(&t) = self.lefts.stamps.front() {
+            let m = match_stereo(
+                t,
+                &right_stamps,
+                self.settings.head.as_ref().map(|_| head_stamps.as_slice()),
+                self.settings
+                    .torso
+                    .as_ref()
+                    .map(|_| torso_stamps.as_slice()),
+                self.options,
+            );
+            let Ok(m) = m else {
+                // A later right frame may still pair this left one; give up once rights are
+                // past it.
+                if newest_right > t + self.options.max_pair_dt {
+                    let _ = self.lefts.pop_front();
+                    continue;
+                }
+                return;
+            };
+            let Some((envelope, left)) = self.lefts.pop_front() else {
+                return;
+            };
+            let right = &self.rights.items[m.right];
+            if (right.width, right.height, right.format) != (left.width, left.height, left.format) {
+                link.problem("the left and right images differ in size or format");
+                continue;
+            }
+            let header = StereoHeader {
+                envelope,
+                left: ImageInfo::packed(left.width, left.height, left.format, t),
+                right: ImageInfo::packed(
+                    right.width,
+                    right.height,
+                    right.format,
+                    right_stamps[m.right],
+                ),
+                head: m.head.map_or([0.0; 6], |i| self.heads.items[i]),
+                torso: m.torso.map_or([0.0; 3], |i| self.torsos.items[i]),
+                head_stamp: m.head.map_or(t, |i| head_stamps[i]),
+                torso_stamp: m.torso.map_or(t, |i| torso_stamps[i]),
+            };
+            let sent = publisher
+                .loan(left.pixels.len() + right.pixels.len())
+                .and_then(|mut loan| {
+                    *loan.header_mut() = header;
+                    loan.set_envelope(envelope);
+                    let p = loan.payload_mut();
+                    p[..left.pixels.len()].copy_from_slice(&left.pixels);
+                    p[left.pixels.len()..].copy_from_slice(&right.pixels);
+                    loan.send()
+                });
+            match sent {
+                Ok(_) => link.passed(),
+                Err(e) => link.problem(format!("{}: {e}", self.settings.port)),
+            }
+        }
+    }
+}
+
+/// Runs the stereo link until the bridge stops: one YARP input port (`<bridge>/stereo:i`)
+/// receives from the cameras and the encoders, each message filed by its sender.
 pub fn run(env: LinkEnv, settings: StereoImport, link: LinkHandle) {
     let Some(ctx) = link.retry(|| crate::links::context(&env, "stereo")) else {
         return;
@@ -92,169 +230,22 @@ pub fn run(env: LinkEnv, settings: StereoImport, link: LinkHandle) {
     }) else {
         return;
     };
-    let mut names = vec![
-        ("left", settings.left.clone()),
-        ("right", settings.right.clone()),
-    ];
-    names.extend(settings.head.clone().map(|h| ("head", h)));
-    names.extend(settings.torso.clone().map(|t| ("torso", t)));
-    let mut sources = Vec::new();
-    for (role, from) in names {
-        let own = format!("{}/stereo/{role}", env.module);
-        let Some(input) = link
-            .retry(|| InputPort::open(&env.ns, &own, env.version, 4).map_err(|e| e.to_string()))
-        else {
-            return;
-        };
-        sources.push(Source { role, input, from });
-    }
-    let options = PairingOptions {
-        max_pair_dt: settings.max_pair_dt,
-        max_encoder_dt: settings.max_encoder_dt,
+    let own = format!("{}/stereo:i", env.module);
+    let Some(input) = link
+        .retry(|| InputPort::open(&env.ns, &own, env.version, INBOX).map_err(|e| e.to_string()))
+    else {
+        return;
     };
-    let mut lefts: History<(Envelope, WireImage)> = History::new();
-    let mut rights: History<WireImage> = History::new();
-    let mut heads: History<[f64; 6]> = History::new();
-    let mut torsos: History<[f64; 3]> = History::new();
+    let mut pairing = Pairing::new(settings);
     let mut checked = Instant::now() - RETRY;
     while !link.stopping() {
         if checked.elapsed() >= RETRY {
             checked = Instant::now();
-            let mut all = true;
-            for s in &sources {
-                all &= reconnect(s, &link);
-            }
-            if all {
-                link.connected();
-            }
+            report(&link, keep_receiving(&input, &pairing.sources()));
         }
-        let mut got = false;
-        for (i, s) in sources.iter().enumerate() {
-            let timeout = if i == 0 {
-                std::time::Duration::from_millis(20)
-            } else {
-                std::time::Duration::ZERO
-            };
-            while let Some(d) = s.input.receive(timeout) {
-                got = true;
-                let envelope = d.envelope.unwrap_or(Envelope {
-                    seq: 0,
-                    stamp: now_stamp(),
-                });
-                match (i, d.content) {
-                    (0, Content::Image(im)) => lefts.push(envelope.stamp, (envelope, im)),
-                    (1, Content::Image(im)) => rights.push(envelope.stamp, im),
-                    (_, Content::Bottle(items)) => {
-                        let v: Vec<f64> = items.iter().filter_map(number).collect();
-                        let is_head = s.role == "head";
-                        if is_head && v.len() >= 6 {
-                            heads.push(envelope.stamp, std::array::from_fn(|k| v[k]));
-                        } else if !is_head && v.len() >= 3 {
-                            torsos.push(envelope.stamp, std::array::from_fn(|k| v[k]));
-                        } else {
-                            log::warn!("{}: {} numbers is too few; ignored", s.from, v.len());
-                        }
-                    }
-                    (_, Content::Image(_)) => {
-                        log::warn!("{}: an image where encoders were expected; ignored", s.from)
-                    }
-                }
-                if i == 0 {
-                    break;
-                }
-            }
-        }
-        if got {
-            pair(
-                &mut lefts, &rights, &heads, &torsos, &settings, options, &publisher, &link,
-            );
-        }
-    }
-}
-
-fn reconnect(s: &Source, link: &LinkHandle) -> bool {
-    if let Err(e) = s.input.ensure_registered() {
-        link.problem(format!("name server: {e}"));
-        return false;
-    }
-    if s.input.senders().contains(&s.from) {
-        return true;
-    }
-    if let Err(e) = s.input.connect_from(&s.from) {
-        link.problem(format!("cannot connect from {}: {e}", s.from));
-        return false;
-    }
-    true
-}
-
-#[allow(clippy::too_many_arguments)]
-fn pair(
-    lefts: &mut History<(Envelope, WireImage)>,
-    rights: &History<WireImage>,
-    heads: &History<[f64; 6]>,
-    torsos: &History<[f64; 3]>,
-    settings: &StereoImport,
-    options: PairingOptions,
-    publisher: &iolite_ports::Publisher<Stereo>,
-    link: &LinkHandle,
-) {
-    let right_stamps: Vec<f64> = rights.stamps.iter().copied().collect();
-    let head_stamps: Vec<f64> = heads.stamps.iter().copied().collect();
-    let torso_stamps: Vec<f64> = torsos.stamps.iter().copied().collect();
-    let newest_right = right_stamps.last().copied().unwrap_or(f64::NEG_INFINITY);
-    while let Some(&t) = lefts.stamps.front() {
-        let m = match_stereo(
-            t,
-            &right_stamps,
-            settings.head.as_ref().map(|_| head_stamps.as_slice()),
-            settings.torso.as_ref().map(|_| torso_stamps.as_slice()),
-            options,
-        );
-        let Ok(m) = m else {
-            // A later right frame may still pair this left one; give up once rights are past it.
-            if newest_right > t + options.max_pair_dt {
-                let _ = lefts.stamps.pop_front();
-                let _ = lefts.items.pop_front();
-                continue;
-            }
-            return;
-        };
-        let _ = lefts.stamps.pop_front();
-        let Some((envelope, left)) = lefts.items.pop_front() else {
-            return;
-        };
-        let right = &rights.items[m.right];
-        if (right.width, right.height, right.format) != (left.width, left.height, left.format) {
-            link.problem("the left and right images differ in size or format");
-            continue;
-        }
-        let header = StereoHeader {
-            envelope,
-            left: ImageInfo::packed(left.width, left.height, left.format, t),
-            right: ImageInfo::packed(
-                right.width,
-                right.height,
-                right.format,
-                right_stamps[m.right],
-            ),
-            head: m.head.map_or([0.0; 6], |i| heads.items[i]),
-            torso: m.torso.map_or([0.0; 3], |i| torsos.items[i]),
-            head_stamp: m.head.map_or(t, |i| head_stamps[i]),
-            torso_stamp: m.torso.map_or(t, |i| torso_stamps[i]),
-        };
-        let sent = publisher
-            .loan(left.pixels.len() + right.pixels.len())
-            .and_then(|mut loan| {
-                *loan.header_mut() = header;
-                loan.set_envelope(envelope);
-                let p = loan.payload_mut();
-                p[..left.pixels.len()].copy_from_slice(&left.pixels);
-                p[left.pixels.len()..].copy_from_slice(&right.pixels);
-                loan.send()
-            });
-        match sent {
-            Ok(_) => link.passed(),
-            Err(e) => link.problem(format!("{}: {e}", settings.port)),
+        if let Some(d) = input.receive(POLL) {
+            pairing.take(d);
+            pairing.publish(&publisher, &link);
         }
     }
 }
