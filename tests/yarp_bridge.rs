@@ -602,7 +602,8 @@ fn the_live_robot_application_runs_on_the_fake_icub() {
     let d = domain("yapp");
     let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let run = net.scratch("app");
-    let settings = std::fs::read_to_string(repo.join("scripts/apps/yarp-bridge-icub.ron")).unwrap();
+    let settings =
+        std::fs::read_to_string(repo.join("scripts/settings/yarp-bridge-icub.ron")).unwrap();
     let settings = settings
         .replace(
             "yarp_server: None",
@@ -614,13 +615,13 @@ fn the_live_robot_application_runs_on_the_fake_icub() {
     std::fs::write(run.join("yarp-bridge-fake-icub.ron"), settings).unwrap();
     let app = std::fs::read_to_string(repo.join("scripts/apps/iol-grasping-yarp.ron")).unwrap();
     assert!(
-        app.contains("scripts/apps/yarp-bridge-icub.ron"),
+        app.contains("scripts/settings/yarp-bridge-icub.ron"),
         "the application names the bridge's settings"
     );
     // The fake cameras are not synchronised (a real iCub's are): pairs up to 50 ms apart.
     let app = app
         .replace(
-            "scripts/apps/yarp-bridge-icub.ron",
+            "scripts/settings/yarp-bridge-icub.ron",
             "yarp-bridge-fake-icub.ron",
         )
         .replace(

@@ -44,3 +44,16 @@ fn bad_settings_are_refused_with_a_reason() {
     assert_eq!(conf.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&conf.stderr).contains("/nonexistent-yarp-conf/yarp.conf"));
 }
+
+#[test]
+fn the_shipped_icub_settings_load() {
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scripts/settings/yarp-bridge-icub.ron"
+    );
+    // The settings load; only the (deliberately bad) server given after them is refused.
+    let out = bridge("icub", &["--from", file, "--yarp_server", "nonsense"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("host:port"), "{stderr}");
+}
