@@ -353,6 +353,58 @@ fn images_cross_the_bridge_both_ways_with_yarp_4() {
     images_both_ways(Release::V4);
 }
 
+/// Images from a YARP writer (iolite-yarp's own, checked byte for byte against YARP's
+/// traces) reach the iolite port with every pixel and the writer's envelope: packed rows
+/// straight into shared memory on the connection's thread, padded rows unpadded on the
+/// import thread.
+#[test]
+fn imported_images_keep_every_pixel_packed_or_padded() {
+    let net = YarpNet::server(Release::V3);
+    let d = domain("yimpx");
+    let ports = test_ports(&d);
+    let imported = ports.open_subscriber::<Image>("/t/cam").unwrap();
+    let camera = OutputPort::open(&net.ns(), "/t/cam", YarpVersion::V3).unwrap();
+    let _bridge = bridge(&net, &d, "/ybpx", Release::V3, r#"import: ["/t/cam"]"#);
+    // 320 wide: rows of 960 bytes, already multiples of 8; 213 wide: 639 padded to 640.
+    for (seq, (w, h)) in [(320usize, 240usize), (213, 5)].into_iter().enumerate() {
+        let mut head = Vec::new();
+        let stride = iolite_yarp::encode_image_header(
+            PixelFormat::Rgb8,
+            w as u32,
+            h as u32,
+            iolite_yarp::wire_image::DEFAULT_QUANTUM,
+            YarpVersion::V3,
+            &mut head,
+        )
+        .unwrap();
+        let padded: Vec<u8> = (0..stride * h).map(|i| (i * 7 % 251) as u8).collect();
+        let expected: Vec<u8> = padded
+            .chunks_exact(stride)
+            .flat_map(|row| &row[..w * 3])
+            .copied()
+            .collect();
+        let sent = Envelope {
+            seq: seq as u64 + 100,
+            stamp: now_stamp(),
+        };
+        let mut got = None;
+        eventually(&format!("a {w}x{h} image is imported"), WAIT, || {
+            camera.write(&[&head, &padded], Some(sent));
+            while let Some(m) = imported.receive(Some(Duration::from_millis(200))).unwrap() {
+                if m.header().width as usize == w {
+                    got = Some((m.payload().to_vec(), m.envelope(), m.header().height));
+                }
+            }
+            got.is_some()
+        });
+        let (pixels, envelope, height) = got.unwrap();
+        assert_eq!(height as usize, h);
+        assert_eq!(envelope.seq, sent.seq, "the writer's envelope");
+        assert!((envelope.stamp - sent.stamp).abs() < 1e-3);
+        assert!(pixels == expected, "{w}x{h}: every pixel arrives unchanged");
+    }
+}
+
 #[test]
 fn the_fake_robots_cameras_and_encoders_drive_sfm() {
     let net = YarpNet::robot(

@@ -421,6 +421,28 @@ impl<'p, M: Message> LoanUninit<'p, M> {
             envelope_set: false,
         }
     }
+
+    /// Lets `fill` write the message in place (a socket read straight into shared memory);
+    /// the loan is returned when it succeeds, and given back unsent when it fails.
+    ///
+    /// # Errors
+    /// `fill`'s own.
+    ///
+    /// # Safety
+    /// When `fill` returns `Ok`, it must have initialised every element of the slice it was
+    /// given.
+    pub unsafe fn fill<E>(
+        mut self,
+        fill: impl FnOnce(&mut [MaybeUninit<M::Element>]) -> Result<(), E>,
+    ) -> Result<Loan<'p, M>, E> {
+        fill(self.sample.payload_mut())?;
+        Ok(Loan {
+            // SAFETY: `fill` initialised every element, as the caller promises.
+            sample: unsafe { self.sample.assume_init() },
+            publisher: self.publisher,
+            envelope_set: false,
+        })
+    }
 }
 
 /// Builds a [`Subscriber`]: `SubscriberBuilder::new(&node, name).depth(4).create()`.

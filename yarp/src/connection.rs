@@ -13,12 +13,14 @@
 //! and administration, one line of Bottle text.
 
 use std::io::{BufRead, BufReader, Read, Write};
+use std::mem::MaybeUninit;
 use std::net::{SocketAddr, TcpStream};
 use std::time::Duration;
 
 use iolite_ports::Envelope;
 
-use crate::{Item, WireError, YarpError, YarpVersion, decode_bottle};
+use crate::wire_image::{IMAGE_HEADER_LEN, PackedImage, packed_image};
+use crate::{Item, WireError, YarpError, YarpVersion, decode_bottle, looks_like_image};
 
 /// The largest message a connection accepts, all blocks together (a 1920x1080 float image
 /// is 8.3 MB).
@@ -61,6 +63,81 @@ pub enum Payload {
     Binary(Vec<Vec<u8>>),
     /// The Bottle text of a text-carrier message.
     Text(String),
+    /// An image whose pixels a [`PixelSink`] took from the socket.
+    Taken,
+}
+
+/// Takes an image's pixels straight from the socket into memory of its own (an iolite
+/// port's shared memory), so that they are not copied on the way. It runs on the
+/// connection's thread, while the sender waits for the acknowledgement.
+pub trait PixelSink {
+    /// Offered each image whose pixels can be stored as they come ([`packed_image`]): reads
+    /// them with [`PixelBlock::read_into`], or returns without reading, and the message then
+    /// carries the image as usual. An error closes the connection.
+    ///
+    /// # Errors
+    /// Whatever stops the sink; it is logged as the reason the connection closed.
+    fn offer(
+        &mut self,
+        envelope: Option<Envelope>,
+        image: &PackedImage,
+        pixels: PixelBlock<'_>,
+    ) -> Result<(), YarpError>;
+}
+
+/// The pixel block of an image on its way in; see [`PixelSink`].
+#[derive(Debug)]
+pub struct PixelBlock<'c> {
+    reader: &'c mut BufReader<TcpStream>,
+    peer: &'c str,
+    len: usize,
+    taken: &'c mut bool,
+}
+
+impl PixelBlock<'_> {
+    /// The block's length in bytes.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True for an empty block.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Reads the whole block into `buf`. On success every byte of `buf` is initialised:
+    /// what was buffered is copied, the rest is received from the socket into place.
+    ///
+    /// # Errors
+    /// [`YarpError::Protocol`] when `buf` is not the block's length (nothing is read);
+    /// [`YarpError::Closed`]/[`YarpError::Io`] when the peer goes away mid-block.
+    pub fn read_into(self, buf: &mut [MaybeUninit<u8>]) -> Result<(), YarpError> {
+        if buf.len() != self.len {
+            return Err(YarpError::Protocol(format!(
+                "a buffer of {} bytes for a block of {}",
+                buf.len(),
+                self.len
+            )));
+        }
+        *self.taken = true;
+        let buffered = self.reader.buffer();
+        let first = buffered.len().min(buf.len());
+        for (to, &from) in buf.iter_mut().zip(&buffered[..first]) {
+            to.write(from);
+        }
+        self.reader.consume(first);
+        let socket = socket2::SockRef::from(self.reader.get_ref());
+        let mut filled = first;
+        while filled < buf.len() {
+            match socket.recv(&mut buf[filled..]) {
+                Ok(0) => return Err(YarpError::Closed),
+                Ok(n) => filled += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(io_err("read", self.peer)(e)),
+            }
+        }
+        Ok(())
+    }
 }
 
 /// One message received on a connection.
@@ -462,8 +539,17 @@ impl Connection {
     /// [`YarpError::Closed`] when the peer closed the connection; [`YarpError::Protocol`]
     /// for bytes that break the protocol (the connection must then be dropped).
     pub fn receive(&mut self) -> Result<Message, YarpError> {
+        self.receive_with(None)
+    }
+
+    /// As [`Connection::receive`], offering an image's pixels to `sink` first: when it takes
+    /// them, the message's payload is [`Payload::Taken`].
+    ///
+    /// # Errors
+    /// As [`Connection::receive`], and the sink's own.
+    pub fn receive_with(&mut self, sink: Option<&mut dyn PixelSink>) -> Result<Message, YarpError> {
         match self.framing {
-            Framing::Binary { .. } => self.receive_binary(),
+            Framing::Binary { .. } => self.receive_binary(sink),
             Framing::Text { .. } => self.receive_text(),
         }
     }
@@ -500,7 +586,10 @@ impl Connection {
         })
     }
 
-    fn receive_binary(&mut self) -> Result<Message, YarpError> {
+    fn receive_binary(
+        &mut self,
+        mut sink: Option<&mut dyn PixelSink>,
+    ) -> Result<Message, YarpError> {
         let mut head = [0u8; 8];
         self.reader
             .read_exact(&mut head)
@@ -577,24 +666,56 @@ impl Connection {
             let text = String::from_utf8_lossy(text);
             parse_text_command(text.trim_end_matches('\0'))?
         };
-        let mut payload = Vec::with_capacity(lengths.len() - 1);
-        for &len in &lengths[1..] {
+        let mut payload: Vec<Vec<u8>> = Vec::with_capacity(lengths.len() - 1);
+        for (i, &len) in lengths.iter().enumerate().skip(1) {
             let len = len as usize;
-            // Read without zero-filling first: a camera frame is a megabyte.
-            let mut block = Vec::with_capacity(len);
-            let got = (&mut self.reader)
-                .take(len as u64)
-                .read_to_end(&mut block)
-                .map_err(io_err("read", &self.peer_name))?;
-            if got < len {
-                return Err(YarpError::Closed);
+            let image = (i == 2 && lengths.len() == 3)
+                .then(|| {
+                    let header = payload.first()?;
+                    (header.len() == IMAGE_HEADER_LEN && looks_like_image(header))
+                        .then(|| packed_image(header, len))
+                        .flatten()
+                })
+                .flatten();
+            if let Some(image) = image
+                && let Command::Data { envelope, .. } = command
+                && let Some(sink) = sink.as_deref_mut()
+            {
+                let mut taken = false;
+                let block = PixelBlock {
+                    reader: &mut self.reader,
+                    peer: &self.peer_name,
+                    len,
+                    taken: &mut taken,
+                };
+                sink.offer(envelope, &image, block)?;
+                if taken {
+                    return Ok(Message {
+                        command,
+                        payload: Payload::Taken,
+                    });
+                }
             }
-            payload.push(block);
+            payload.push(self.read_block(len)?);
         }
         Ok(Message {
             command,
             payload: Payload::Binary(payload),
         })
+    }
+
+    /// Reads a block of `len` bytes, without zero-filling it first (a camera frame is a
+    /// megabyte).
+    fn read_block(&mut self, len: usize) -> Result<Vec<u8>, YarpError> {
+        let mut block = Vec::with_capacity(len);
+        let got = (&mut self.reader)
+            .take(len as u64)
+            .read_to_end(&mut block)
+            .map_err(io_err("read", &self.peer_name))?;
+        if got < len {
+            return Err(YarpError::Closed);
+        }
+        Ok(block)
     }
 
     /// Acknowledges the last message, when the connection acknowledges.
@@ -688,6 +809,157 @@ mod tests {
         );
         assert_eq!(parse_text_command("q").unwrap(), Command::Quit);
         assert!(parse_text_command("Z 1 2").is_err());
+    }
+
+    use crate::wire_image::{DEFAULT_QUANTUM, encode_image_header};
+    use iolite_ports::PixelFormat;
+    use std::net::TcpListener;
+
+    /// A sink that copies the pixels it takes (or declines them), recording each offer.
+    #[derive(Default)]
+    struct CopySink {
+        take: bool,
+        offers: Vec<(Option<Envelope>, PackedImage)>,
+        pixels: Vec<u8>,
+    }
+
+    impl CopySink {
+        fn taking() -> Self {
+            Self {
+                take: true,
+                ..Self::default()
+            }
+        }
+    }
+
+    impl PixelSink for CopySink {
+        fn offer(
+            &mut self,
+            envelope: Option<Envelope>,
+            image: &PackedImage,
+            pixels: PixelBlock<'_>,
+        ) -> Result<(), YarpError> {
+            self.offers.push((envelope, *image));
+            if self.take {
+                let mut buf = vec![MaybeUninit::<u8>::uninit(); pixels.len()];
+                pixels.read_into(&mut buf)?;
+                self.pixels = buf.iter().map(|b| unsafe { b.assume_init() }).collect();
+            }
+            Ok(())
+        }
+    }
+
+    /// A connected pair: the client's side (as a YARP writer opens it) and the served side.
+    fn pair() -> (Connection, Connection) {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = listener.local_addr().unwrap();
+        let client = std::thread::spawn(move || {
+            Connection::open(addr, "/writer", Duration::from_secs(5)).unwrap()
+        });
+        let (stream, _) = listener.accept().unwrap();
+        let served = Connection::accept(stream, addr.port(), Duration::from_secs(5)).unwrap();
+        (client.join().unwrap(), served)
+    }
+
+    /// Header and pixels of a `width` x 4 RGB image with YARP's default padding.
+    fn image(width: u32) -> (Vec<u8>, Vec<u8>) {
+        let mut header = Vec::new();
+        let stride = encode_image_header(
+            PixelFormat::Rgb8,
+            width,
+            4,
+            DEFAULT_QUANTUM,
+            YarpVersion::V3,
+            &mut header,
+        )
+        .unwrap();
+        let pixels = (0..stride * 4).map(|i| (i * 13 % 251) as u8).collect();
+        (header, pixels)
+    }
+
+    /// Sends one image from a thread (the send waits for the acknowledgement) and receives
+    /// it with `sink`.
+    fn send_image(width: u32, sink: &mut CopySink) -> (Message, Vec<u8>) {
+        let (mut client, mut served) = pair();
+        let (header, pixels) = image(width);
+        let sent = pixels.clone();
+        let envelope = Envelope {
+            seq: 9,
+            stamp: 1797501294.5,
+        };
+        let writer = std::thread::spawn(move || {
+            let command = Command::Data {
+                reply: false,
+                envelope: Some(envelope),
+            };
+            client.send(command, &[&header, &pixels]).unwrap();
+        });
+        let message = served.receive_with(Some(sink)).unwrap();
+        served.acknowledge().unwrap();
+        writer.join().unwrap();
+        (message, sent)
+    }
+
+    #[test]
+    fn a_sink_takes_packed_pixels_straight_from_the_socket() {
+        let mut sink = CopySink::taking();
+        let (message, sent) = send_image(64, &mut sink);
+        assert_eq!(message.payload, Payload::Taken);
+        assert_eq!(sink.pixels, sent, "every byte arrives");
+        let (envelope, image) = sink.offers[0];
+        assert_eq!(envelope.map(|e| e.seq), Some(9), "the sender's envelope");
+        assert_eq!(
+            (image.width, image.height, image.len()),
+            (64, 4, 64 * 4 * 3)
+        );
+    }
+
+    #[test]
+    fn pixels_a_sink_declines_arrive_in_the_message() {
+        let mut sink = CopySink::default();
+        let (message, sent) = send_image(64, &mut sink);
+        assert_eq!(sink.offers.len(), 1);
+        match message.payload {
+            Payload::Binary(blocks) => assert_eq!(blocks[1], sent),
+            other => panic!("expected the blocks, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn padded_rows_are_not_offered() {
+        let mut sink = CopySink::taking();
+        // 3 pixels of 3 bytes: rows of 9 bytes padded to 16.
+        let (message, sent) = send_image(3, &mut sink);
+        assert!(sink.offers.is_empty());
+        assert!(matches!(message.payload, Payload::Binary(ref b) if b[1] == sent));
+    }
+
+    #[test]
+    fn a_sender_gone_mid_block_is_a_closed_connection() {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (header, pixels) = image(64);
+        let mut raw = TcpStream::connect(addr).unwrap();
+        let mut bytes = control(CARRIER_BASE + TCP_SPECIFIER + ACK_FLAG).to_vec();
+        bytes.extend_from_slice(&3i32.to_le_bytes());
+        bytes.extend_from_slice(b"/w\0");
+        bytes.extend_from_slice(&control(10));
+        bytes.extend_from_slice(&[3, 1, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff]);
+        for len in [8, header.len(), pixels.len(), 0] {
+            bytes.extend_from_slice(&(len as i32).to_le_bytes());
+        }
+        bytes.extend_from_slice(&[0, 0, 0, 0, b'~', b'D', 0, 1]);
+        bytes.extend_from_slice(&header);
+        // The whole block announced, half of it sent, then the sender is gone.
+        bytes.extend_from_slice(&pixels[..pixels.len() / 2]);
+        raw.write_all(&bytes).unwrap();
+        raw.shutdown(std::net::Shutdown::Write).unwrap();
+        let (stream, _) = listener.accept().unwrap();
+        let mut served = Connection::accept(stream, addr.port(), Duration::from_secs(5)).unwrap();
+        let mut sink = CopySink::taking();
+        let got = served.receive_with(Some(&mut sink));
+        assert!(matches!(got, Err(YarpError::Closed)), "{got:?}");
+        assert_eq!(sink.offers.len(), 1, "offered, then cut short");
     }
 
     #[test]

@@ -23,13 +23,17 @@ pub mod programs;
 pub mod wire_bottle;
 pub mod wire_image;
 
+pub use connection::{PixelBlock, PixelSink};
 pub use control_board::{CheckedMove, ControlBoard, MoveLimits};
 pub use error::YarpError;
 pub use name_server::{Contact, NameServer};
-pub use port::{Content, Delivery, InputPort, OutputPort, RpcClient, RpcHandler, RpcServerPort};
+pub use port::{
+    Content, Delivery, InputPort, OutputPort, RpcClient, RpcHandler, RpcServerPort, SinkFactory,
+};
 pub use wire_bottle::{
     Item, WireError, YarpVersion, decode_bottle, encode_bottle, items_from_bottle, items_to_bottle,
 };
 pub use wire_image::{
-    WireImage, decode_image, encode_image, encode_image_header, looks_like_image,
+    PackedImage, WireImage, decode_image, encode_image, encode_image_header, looks_like_image,
+    packed_image,
 };

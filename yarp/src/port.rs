@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use iolite_ports::{Bottle, Envelope, Value, Vocab};
 
-use crate::connection::{Command, Connection, Payload};
+use crate::connection::{Command, Connection, Payload, PixelSink};
 use crate::wire_image::{IMAGE_HEADER_LEN, decode_image_parts};
 use crate::{
     Contact, Item, NameServer, WireImage, YarpError, YarpVersion, decode_bottle, decode_image,
@@ -72,6 +72,9 @@ impl Content {
             Payload::Text(text) => Bottle::parse(&text)
                 .map(|b| Self::Bottle(items_from_bottle(&b)))
                 .map_err(|e| YarpError::Protocol(format!("text message {text:?}: {e}"))),
+            Payload::Taken => Err(YarpError::Protocol(
+                "the image's pixels were taken by a pixel sink".into(),
+            )),
         }
     }
 }
@@ -246,18 +249,21 @@ fn reply_with(
     conn.reply(&bytes, &reply.to_string())
 }
 
-/// Serves one connection's messages until it closes: data goes to `data`, which returns
-/// the reply Bottle for requests; administration to `admin`.
+/// Serves one connection's messages until it closes: images to `sink` when it takes them,
+/// other data to `data`, which returns the reply Bottle for requests; administration to
+/// `admin`.
 fn serve_connection(
     port: &str,
     mut conn: Connection,
     version: YarpVersion,
+    mut sink: Option<Box<dyn PixelSink>>,
     mut data: impl FnMut(&str, Option<Envelope>, Content) -> Option<Bottle>,
     mut admin: impl FnMut(&Bottle) -> Bottle,
 ) {
     let peer = conn.peer_name().to_owned();
     loop {
-        let message = match conn.receive() {
+        let offer_to = sink.as_mut().map(|s| s.as_mut() as &mut dyn PixelSink);
+        let message = match conn.receive_with(offer_to) {
             Ok(m) => m,
             Err(e) if e.is_disconnect() => return,
             Err(e) => {
@@ -274,17 +280,21 @@ fn serve_connection(
                 Ok(cmd) => reply_with(&mut conn, &admin(&cmd), version),
                 Err(e) => Err(e),
             },
-            Command::Data { reply, envelope } => match Content::decode(message.payload, version) {
-                Ok(content) => {
-                    let answer = data(&peer, envelope, content);
+            Command::Data { reply, envelope } => {
+                let answer = match message.payload {
+                    // The sink has the message already.
+                    Payload::Taken => Ok(None),
+                    payload => Content::decode(payload, version)
+                        .map(|content| data(&peer, envelope, content)),
+                };
+                answer.and_then(|answer| {
                     if reply {
                         reply_with(&mut conn, &answer.unwrap_or_default(), version)
                     } else {
                         conn.acknowledge()
                     }
-                }
-                Err(e) => Err(e),
-            },
+                })
+            }
         };
         if let Err(e) = result {
             if !e.is_disconnect() {
@@ -446,6 +456,7 @@ impl OutputPort {
                     &shared.name,
                     conn,
                     version,
+                    None,
                     |_, _, _| None,
                     |cmd| s.admin(cmd),
                 );
@@ -542,6 +553,9 @@ impl Inbox {
     }
 }
 
+/// Makes the [`PixelSink`] of one connection to an [`InputPort`], given the sender's name.
+pub type SinkFactory = Arc<dyn Fn(&str) -> Box<dyn PixelSink> + Send + Sync>;
+
 /// A YARP input port: YARP writers send to it (`yarp write /w /this`, or a robot's output
 /// port after [`InputPort::connect_from`]). Messages wait in a bounded queue: when the
 /// reader falls behind, the oldest are dropped (counted by [`InputPort::dropped`]) rather
@@ -564,6 +578,32 @@ impl InputPort {
         name: &str,
         version: YarpVersion,
         capacity: usize,
+    ) -> Result<Self, YarpError> {
+        Self::start(ns, name, version, capacity, None)
+    }
+
+    /// As [`InputPort::open`], with each connection's images offered to a [`PixelSink`] of
+    /// its own, made by `sinks` (given the sender's name) on the connection's thread. Images
+    /// a sink takes never reach [`InputPort::receive`].
+    ///
+    /// # Errors
+    /// As [`InputPort::open`].
+    pub fn open_with_sinks(
+        ns: &NameServer,
+        name: &str,
+        version: YarpVersion,
+        capacity: usize,
+        sinks: SinkFactory,
+    ) -> Result<Self, YarpError> {
+        Self::start(ns, name, version, capacity, Some(sinks))
+    }
+
+    fn start(
+        ns: &NameServer,
+        name: &str,
+        version: YarpVersion,
+        capacity: usize,
+        sinks: Option<SinkFactory>,
     ) -> Result<Self, YarpError> {
         let inbox = Arc::new(Inbox {
             queue: Mutex::default(),
@@ -596,7 +636,8 @@ impl InputPort {
                         )
                     }
                 };
-                serve_connection(&own, conn, version, deliver, admin);
+                let sink = sinks.as_ref().map(|make| make(&peer));
+                serve_connection(&own, conn, version, sink, deliver, admin);
                 let mut senders = lock(&inbox.senders);
                 if let Some(i) = senders.iter().position(|s| *s == peer) {
                     senders.remove(i);
@@ -711,7 +752,7 @@ impl RpcServerPort {
             let admin = |cmd: &Bottle| {
                 admin_result(false, format!("{own} is an RPC port: {cmd} is not served"))
             };
-            serve_connection(&own, conn, version, data, admin);
+            serve_connection(&own, conn, version, None, data, admin);
         });
         let listener = Listener::start(ns, name, serve)?;
         Ok(Self {

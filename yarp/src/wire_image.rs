@@ -306,6 +306,46 @@ pub fn decode_image_parts(header: &[u8], mut pixels: Vec<u8>) -> Result<WireImag
     Ok(layout.convert(&pixels))
 }
 
+/// An image whose pixel block can be taken as it comes: a format iolite stores as is, rows
+/// without padding, and a block of exactly the pixels (see [`packed_image`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PackedImage {
+    /// The pixel format.
+    pub format: PixelFormat,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+}
+
+impl PackedImage {
+    /// The bytes of its pixels.
+    pub fn len(&self) -> usize {
+        self.width as usize * self.height as usize * self.format.bytes_per_pixel()
+    }
+
+    /// True for an image of no pixels.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// What `header` describes when a pixel block of `pixel_len` bytes is the image exactly as
+/// iolite stores it (no conversion, no row padding, nothing after the last row); `None`
+/// otherwise, or when the header is invalid ([`decode_image_parts`] then says why).
+pub fn packed_image(header: &[u8], pixel_len: usize) -> Option<PackedImage> {
+    let layout = parse_header(header).ok()?;
+    let packed = matches!(layout.conversion, Conversion::Copy)
+        && layout.stride == layout.row
+        && layout.size == layout.needed
+        && pixel_len == layout.needed;
+    packed.then_some(PackedImage {
+        format: layout.format,
+        width: layout.width,
+        height: layout.height,
+    })
+}
+
 /// What a valid image header says.
 struct Layout {
     format: PixelFormat,
@@ -524,6 +564,33 @@ mod tests {
         assert_eq!(header.len(), IMAGE_HEADER_LEN);
         header.extend_from_slice(&pixels);
         header
+    }
+
+    #[test]
+    fn only_packed_images_stored_as_is_can_be_taken_whole() {
+        let mut header = Vec::new();
+        encode_image_header(PixelFormat::Rgb8, 64, 4, 8, YarpVersion::V3, &mut header).unwrap();
+        let packed = packed_image(&header, 64 * 4 * 3).unwrap();
+        assert_eq!((packed.width, packed.height, packed.len()), (64, 4, 768));
+        assert_eq!(
+            packed_image(&header, 64 * 4 * 3 + 1),
+            None,
+            "a longer block"
+        );
+        encode_image_header(PixelFormat::Float32, 5, 2, 8, YarpVersion::V4, &mut header).unwrap();
+        assert!(
+            packed_image(&header, 5 * 2 * 4).is_none(),
+            "rows of 20 bytes padded to 24"
+        );
+        assert!(
+            packed_image(&TRACE_IMAGE[..IMAGE_HEADER_LEN], 32).is_none(),
+            "padded rows"
+        );
+        let mut bgr = Vec::new();
+        encode_image_header(PixelFormat::Rgb8, 64, 4, 8, YarpVersion::V3, &mut bgr).unwrap();
+        bgr[20..24].copy_from_slice(&VOCAB_PIXEL_BGR.to_le_bytes());
+        assert!(packed_image(&bgr, 768).is_none(), "BGR is converted");
+        assert!(packed_image(b"not an image", 768).is_none());
     }
 
     #[test]

@@ -5,8 +5,7 @@ use iolite_ports::{
     PixelFormat, Received, Value,
 };
 use iolite_yarp::{
-    Item, WireImage, YarpVersion, encode_bottle, encode_image, encode_image_header,
-    items_from_bottle,
+    Item, YarpVersion, encode_bottle, encode_image, encode_image_header, items_from_bottle,
 };
 
 /// The iolite kind a YARP message is republished as: images as [`Image`], Bottles of
@@ -40,11 +39,16 @@ fn number(item: &Item) -> Option<f64> {
     }
 }
 
-/// The iolite image header of a wire image.
-pub fn image_header(image: &WireImage, envelope: Envelope) -> ImageHeader {
+/// The iolite header of a packed `width` x `height` image of `format`.
+pub fn image_header(
+    width: u32,
+    height: u32,
+    format: PixelFormat,
+    envelope: Envelope,
+) -> ImageHeader {
     ImageHeader::new(
         envelope,
-        ImageInfo::packed(image.width, image.height, image.format, envelope.stamp),
+        ImageInfo::packed(width, height, format, envelope.stamp),
     )
 }
 

@@ -7,6 +7,7 @@
 //! by itself.
 
 pub mod convert;
+pub mod image_sink;
 pub mod links;
 pub mod module;
 pub mod motion;

@@ -14,10 +14,12 @@ use iolite_ports::{
     blobs_bottle, nack,
 };
 use iolite_yarp::{
-    Content, Delivery, InputPort, NameServer, OutputPort, RpcServerPort, YarpError, YarpVersion,
+    Content, Delivery, InputPort, NameServer, OutputPort, PixelSink, RpcServerPort, SinkFactory,
+    YarpError, YarpVersion,
 };
 
 use crate::convert::{self, WireMessage};
+use crate::image_sink::SharedMemorySink;
 
 /// How often a link retries what failed (connecting, registering).
 pub const RETRY: Duration = Duration::from_secs(1);
@@ -210,9 +212,10 @@ impl Republisher {
     fn publish(&self, d: Delivery) -> Result<(), String> {
         let envelope = d.envelope.unwrap_or_default();
         let sent = match (self, &d.content) {
-            (Self::Image(p), Content::Image(image)) => {
-                p.publish(convert::image_header(image, envelope), &image.pixels)
-            }
+            (Self::Image(p), Content::Image(image)) => p.publish(
+                convert::image_header(image.width, image.height, image.format, envelope),
+                &image.pixels,
+            ),
             (Self::Joints(p), Content::Bottle(items)) => match convert::numbers(items) {
                 Some(values) => p.publish(JointsHeader { envelope }, &values),
                 None => {
@@ -243,9 +246,22 @@ pub fn import(env: LinkEnv, source: String, link: LinkHandle) {
     let Some(ctx) = link.retry(|| context(&env, "import")) else {
         return;
     };
-    let Some(input) = link
-        .retry(|| InputPort::open(&env.ns, &yarp_name, env.version, 4).map_err(|e| e.to_string()))
-    else {
+    // Packed images go straight into shared memory on each connection's thread; the rest
+    // (Bottles, images that need converting) comes through the inbox to this thread.
+    let sinks: SinkFactory = {
+        let (env, source, link) = (env.clone(), source.clone(), link.clone());
+        Arc::new(move |_sender: &str| {
+            Box::new(SharedMemorySink::new(
+                env.clone(),
+                source.clone(),
+                link.clone(),
+            )) as Box<dyn PixelSink>
+        })
+    };
+    let Some(input) = link.retry(|| {
+        InputPort::open_with_sinks(&env.ns, &yarp_name, env.version, 4, sinks.clone())
+            .map_err(|e| e.to_string())
+    }) else {
         return;
     };
     let mut out: Option<Republisher> = None;
