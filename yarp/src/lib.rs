@@ -9,7 +9,8 @@
 //!   YARP 4 header forms).
 //! - [`NameServer`]: register, query and unregister ports, with the server found as YARP finds
 //!   it (`YARP_CONFIG_HOME`/`yarp.conf`) or given.
-//! - [`connection`]: the tcp carrier (acknowledgements, envelopes) and the text carriers.
+//! - [`connection`]: the tcp carrier (acknowledgements, envelopes) and the text carriers; a
+//!   [`PixelSink`] takes an image's pixels from the socket straight into memory of its own.
 //! - Ports: [`OutputPort`], [`InputPort`], [`RpcServerPort`], [`RpcClient`].
 //! - [`ControlBoard`]: a robot part's remote control board (position moves, encoders).
 //! - [`programs`]: a YARP install's own programs run with the environment YARP needs.
