@@ -22,4 +22,5 @@ mod segmentation;
 mod sfm;
 mod sim_recordings;
 mod superquadric_grasp;
+mod urdf_kinematics;
 mod yarp_bridge;

@@ -7,7 +7,6 @@
 //! to need it makes with `scripts/python/setup-venv.sh` (python3 and PyPI); if that fails the
 //! tests fail (they do not skip).
 
-use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
@@ -16,56 +15,10 @@ use iolite_ports::{
     SubscriberBuilder, now_stamp,
 };
 
-use crate::util::domain;
+use crate::util::{domain, python, repo};
 
 /// A watchdog, not a timing requirement.
 const WATCHDOG: Duration = Duration::from_secs(30);
-
-/// The repository root (this test binary belongs to `cli/`).
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("cli/ sits in the repository root")
-        .to_path_buf()
-}
-
-/// The Python interpreter that has `iceoryx2==0.10.0`: `$IOLITE_PYTHON`, else the repo's venv,
-/// which is made once (by `scripts/python/setup-venv.sh`, from PyPI) when it is missing.
-fn python() -> PathBuf {
-    static SETUP: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
-    let (path, origin) = match std::env::var_os("IOLITE_PYTHON") {
-        Some(p) => (PathBuf::from(p), "$IOLITE_PYTHON"),
-        None => {
-            let venv = repo().join(".venv/bin/python");
-            let made = SETUP.get_or_init(|| {
-                if venv.is_file() {
-                    return Ok(());
-                }
-                let out = Command::new("bash")
-                    .arg(repo().join("scripts/python/setup-venv.sh"))
-                    .output()
-                    .map_err(|e| format!("cannot run setup-venv.sh: {e}"))?;
-                if out.status.success() {
-                    Ok(())
-                } else {
-                    Err(String::from_utf8_lossy(&out.stderr).into_owned())
-                }
-            });
-            if let Err(why) = made {
-                panic!("scripts/python/setup-venv.sh failed (it needs python3 and PyPI): {why}");
-            }
-            (venv, "the default")
-        }
-    };
-    assert!(
-        path.is_file(),
-        "no Python interpreter at {} ({origin}): run `scripts/python/setup-venv.sh` to create \
-         .venv with the pinned iceoryx2 bindings, or set IOLITE_PYTHON to a python that has \
-         them",
-        path.display()
-    );
-    path
-}
 
 /// `publish_mask.py` running as a child; stopped (SIGTERM, then SIGKILL) when dropped, so its
 /// node is gone before the test's domain is released.

@@ -25,6 +25,49 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// The repository root (the test binary belongs to `cli/`).
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("cli/ sits in the repository root")
+        .to_path_buf()
+}
+
+/// The Python interpreter with the pinned packages of `scripts/python/requirements.txt`
+/// (iceoryx2's bindings, iDynTree, icub-models): `$IOLITE_PYTHON`, else the repo's `.venv`,
+/// which `scripts/python/setup-venv.sh` makes or brings up to date once per test run (from
+/// PyPI). The tests that need it fail, not skip, when it cannot be had.
+pub fn python() -> PathBuf {
+    static SETUP: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    let (path, origin) = match std::env::var_os("IOLITE_PYTHON") {
+        Some(p) => (PathBuf::from(p), "$IOLITE_PYTHON"),
+        None => {
+            let made = SETUP.get_or_init(|| {
+                let out = Command::new("bash")
+                    .arg(repo().join("scripts/python/setup-venv.sh"))
+                    .output()
+                    .map_err(|e| format!("cannot run setup-venv.sh: {e}"))?;
+                if out.status.success() {
+                    Ok(())
+                } else {
+                    Err(String::from_utf8_lossy(&out.stderr).into_owned())
+                }
+            });
+            if let Err(why) = made {
+                panic!("scripts/python/setup-venv.sh failed (it needs python3 and PyPI): {why}");
+            }
+            (repo().join(".venv/bin/python"), "the default")
+        }
+    };
+    assert!(
+        path.is_file(),
+        "no Python interpreter at {} ({origin}): run `scripts/python/setup-venv.sh` to create \
+         .venv with the pinned packages, or set IOLITE_PYTHON to a python that has them",
+        path.display()
+    );
+    path
+}
+
 /// A fresh domain for one test, so tests run in parallel without sharing ports. When it is
 /// dropped (after the test's processes, which are declared later), whatever dead processes
 /// left in shared memory is removed, and the domain's one bookkeeping file with it.

@@ -218,6 +218,13 @@ pub struct IkArgs {
     /// Kinematics version (v1, v1.7, v2, v2.7, v3).
     #[arg(long, default_value = "v2")]
     pub version: String,
+    /// The robot's own URDF instead of iKin's DH tables: a file, or a robot name
+    /// (`iCubGenova04`) looked up in icub-models folders ($IOLITE_ROBOT_MODELS,
+    /// $YARP_DATA_DIRS/robots, then share/iCub/robots under $VIRTUAL_ENV, $CONDA_PREFIX,
+    /// ./.venv, ~/.local, /usr/local, /usr: where `pip install icub-models` puts them). Its
+    /// joint limits are used.
+    #[arg(long, value_name = "FILE|ROBOT")]
+    pub urdf: Option<String>,
     /// Position only: the orientation of the target is ignored.
     #[arg(long)]
     pub xyz: bool,
@@ -243,6 +250,13 @@ pub struct ReachabilityArgs {
     /// Kinematics version (v1, v1.7, v2, v2.7, v3).
     #[arg(long, default_value = "v2")]
     pub version: String,
+    /// The robot's own URDF instead of iKin's DH tables: a file, or a robot name
+    /// (`iCubGenova04`) looked up in icub-models folders ($IOLITE_ROBOT_MODELS,
+    /// $YARP_DATA_DIRS/robots, then share/iCub/robots under $VIRTUAL_ENV, $CONDA_PREFIX,
+    /// ./.venv, ~/.local, /usr/local, /usr: where `pip install icub-models` puts them). Its
+    /// joint limits are used.
+    #[arg(long, value_name = "FILE|ROBOT")]
+    pub urdf: Option<String>,
     /// A GRASPA reachability pose set (XML, millimetres, board frame); repeat the option to
     /// pool several sets, e.g. reachability_set_poses_{1,2,3}.xml.
     #[arg(long, value_name = "FILE", required = true)]
@@ -506,4 +520,12 @@ pub struct BenchIkArgs {
     /// Iterations of the k crate's solver (default: its own default, 10).
     #[arg(long)]
     pub k_iterations: Option<usize>,
+    /// The robot's own URDF instead of iKin's DH tables (the k baseline then
+    /// solves the same chain): a file, or a robot name
+    /// (`iCubGenova04`) looked up in icub-models folders ($IOLITE_ROBOT_MODELS,
+    /// $YARP_DATA_DIRS/robots, then share/iCub/robots under $VIRTUAL_ENV, $CONDA_PREFIX,
+    /// ./.venv, ~/.local, /usr/local, /usr: where `pip install icub-models` puts them). Its
+    /// joint limits are used.
+    #[arg(long, value_name = "FILE|ROBOT")]
+    pub urdf: Option<String>,
 }

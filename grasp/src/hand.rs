@@ -4,6 +4,7 @@
 use std::fmt;
 use std::str::FromStr;
 
+use iolite_robots::Part;
 use iolite_robots::math::{Pose, pose_from_wire};
 use serde::{Deserialize, Serialize};
 
@@ -26,6 +27,14 @@ impl Hand {
         match self {
             Hand::Left => "left",
             Hand::Right => "right",
+        }
+    }
+
+    /// The arm chain that carries it.
+    pub fn arm(self) -> Part {
+        match self {
+            Hand::Left => Part::LeftArm,
+            Hand::Right => Part::RightArm,
         }
     }
 

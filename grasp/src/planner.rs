@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use iolite_robots::ik::{IkError, IkOptions, RestPosture, Target, solve};
 use iolite_robots::math::{Pose, pose_to_wire};
-use iolite_robots::{Chain, ModelError, Part, Version, icub_chain};
+use iolite_robots::{Chain, ModelError, Version, icub_chain};
 use iolite_superquadric::Superquadric;
 use nalgebra::Translation3;
 use rayon::prelude::*;
@@ -195,11 +195,16 @@ impl Arm {
     /// # Errors
     /// [`GraspError::Model`] if the model cannot be built.
     pub fn icub(hand: Hand, version: Version, torso_roll: bool) -> Result<Self, GraspError> {
-        let part = match hand {
-            Hand::Left => Part::LeftArm,
-            Hand::Right => Part::RightArm,
-        };
-        let mut chain = icub_chain(part, version)?;
+        Ok(Self::with_chain(
+            hand,
+            icub_chain(hand.arm(), version)?,
+            torso_roll,
+        ))
+    }
+
+    /// The arm of `hand` on `chain` (3 torso + 7 arm joints, to the palm: iKin's or a
+    /// robot's URDF, [`iolite_robots::Kinematics::arm`]), set up as [`Arm::icub`] sets it up.
+    pub fn with_chain(hand: Hand, mut chain: Chain, torso_roll: bool) -> Self {
         chain.set_free(1, torso_roll);
         let mut q0: Vec<f64> = [0.0, 0.0, 0.0, -30.0, 30.0, 0.0, 45.0, 0.0, 0.0, 0.0]
             .iter()
@@ -207,7 +212,7 @@ impl Arm {
             .collect();
         q0.resize(chain.len(), 0.0);
         chain.clamp(&mut q0);
-        Ok(Self { hand, chain, q0 })
+        Self { hand, chain, q0 }
     }
 }
 

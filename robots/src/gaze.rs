@@ -104,6 +104,18 @@ impl Head {
         })
     }
 
+    /// A head from its chains (8 joints each: torso 3, neck 3, tilt, pan), e.g. a URDF's neck
+    /// with iKin's eyes ([`crate::Kinematics::head`]), with the default limits.
+    pub fn from_chains(version: Version, left: Chain, right: Chain, center: Chain) -> Self {
+        Self {
+            version,
+            left,
+            right,
+            center,
+            limits: GazeLimits::default(),
+        }
+    }
+
     /// The version.
     pub fn version(&self) -> Version {
         self.version

@@ -23,6 +23,7 @@ pub mod chain;
 pub mod dh;
 pub mod gaze;
 pub mod ik;
+pub mod kinematics;
 pub mod math;
 pub mod model;
 pub mod urdf;
@@ -31,6 +32,7 @@ pub use chain::{Chain, ChainError, Joint};
 pub use dh::{DhLink, DhTable};
 pub use gaze::{GazeError, GazeLimits, GazeSolution, Head, fixation_of, ray_midpoint};
 pub use ik::{IkError, IkOptions, IkSolution, LinearConstraint, RestPosture, Target};
+pub use kinematics::{Kinematics, KinematicsError, find_robot_urdf, model_folders};
 pub use model::{
     ModelError, Part, Version, eye_joints, icub_chain, icub_table, parse_table, torso_chain_order,
 };

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Creates the repository's Python environment, .venv (git-ignored), with the pinned packages of
 # scripts/python/requirements.txt: the iceoryx2 bindings for scripts/python/publish_mask.py and
-# the system test that runs it. Idempotent: an existing .venv is reused and brought up to date.
+# the system test that runs it, and iDynTree with icub-models for the kinematics tests. Idempotent: an existing .venv is reused and brought up to date.
 #
 # Usage: scripts/python/setup-venv.sh            (PYTHON=python3.12 to choose the interpreter)
 set -euo pipefail
@@ -17,4 +17,4 @@ fi
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
     -r "$here/requirements.txt"
 # Fail here, not in a test, if the bindings cannot be loaded.
-"$venv/bin/python" -c 'import sys, iceoryx2, numpy; print("iceoryx2 Python bindings ready in", sys.prefix)'
+"$venv/bin/python" -c 'import sys, iceoryx2, numpy, idyntree.bindings, icub_models; print("iceoryx2, iDynTree and icub-models ready in", sys.prefix)'

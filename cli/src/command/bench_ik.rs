@@ -29,7 +29,7 @@ use anyhow::{Context as _, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
 use iolite_robots::ik::{IkOptions, Target, solve};
 use iolite_robots::math::Pose;
-use iolite_robots::{Chain, Part, Version, icub_chain};
+use iolite_robots::{Chain, Kinematics, Part, Version};
 use k::InverseKinematicsSolver as _;
 use k::nalgebra as kna;
 use rand::rngs::StdRng;
@@ -102,7 +102,7 @@ fn round(v: f64) -> f64 {
 /// # Errors
 /// When a chain cannot be built or k's FK differs from ours (not the same chain).
 pub fn run(args: &BenchIkArgs) -> anyhow::Result<ExitCode> {
-    let version = Version::default();
+    let model = Kinematics::new(Version::default(), args.urdf.as_deref())?;
     let parts = [Part::RightArm, Part::LeftArm];
     let mut k_solver = k::JacobianIkSolver::<f64>::default();
     k_solver.allowable_target_distance = POS_TOL;
@@ -120,8 +120,9 @@ pub fn run(args: &BenchIkArgs) -> anyhow::Result<ExitCode> {
     );
     let mut rows = Vec::new();
     for (arm_index, &part) in parts.iter().enumerate() {
-        let chain =
-            icub_chain(part, version).with_context(|| format!("building the {part} chain"))?;
+        let chain = model
+            .arm(part)
+            .with_context(|| format!("building the {part} chain"))?;
         let mut rng = StdRng::seed_from_u64(args.seed.wrapping_add(arm_index as u64));
         let targets: Vec<Pose> = (0..args.targets)
             .map(|_| chain.fk(&random_q(&chain, &mut rng)))
@@ -182,9 +183,11 @@ pub fn run(args: &BenchIkArgs) -> anyhow::Result<ExitCode> {
     }
 
     println!(
-        "iolite bench ik: {} random reachable full-pose targets per arm (iCub {version}, seed {}), \
+        "iolite bench ik: {} random reachable full-pose targets per arm ({}, seed {}), \
          tolerances {POS_TOL:e} m / {ORI_TOL:e} rad, start at the middle of the limits, one thread",
-        args.targets, args.seed
+        args.targets,
+        model.describe(),
+        args.seed
     );
     println!(
         "{:<10} {:<7} {:>13} {:>8} {:>11} {:>9} {:>9} {:>7}",
@@ -228,6 +231,7 @@ pub fn run(args: &BenchIkArgs) -> anyhow::Result<ExitCode> {
         .collect();
     let summary = json!({
         "bench": "ik",
+        "model": model.describe(),
         "targets": args.targets,
         "seed": args.seed,
         "arms_pooled": parts.iter().map(|p| p.word()).collect::<Vec<_>>(),

@@ -7,19 +7,24 @@ use std::process::ExitCode;
 use anyhow::{Context as _, bail};
 use iolite_robots::ik::{IkOptions, IkSolution, Target, solve, solve_batch};
 use iolite_robots::math::{Vector3, pose_from_wire, pose_to_wire};
-use iolite_robots::{Chain, Part, icub_chain};
+use iolite_robots::{Chain, Kinematics, Part};
 use serde_json::json;
 
 use crate::cli::IkArgs;
 
-/// The arm chain of the arguments, with the `--dof` mask applied.
-pub fn arm_chain(arm: &str, version: &str, dof: Option<&str>) -> anyhow::Result<Chain> {
+/// The kinematic model of `--version` and `--urdf`.
+pub fn model(version: &str, urdf: Option<&str>) -> anyhow::Result<Kinematics> {
+    Ok(Kinematics::new(version.parse()?, urdf)?)
+}
+
+/// The arm chain of `model`, with the `--dof` mask applied.
+pub fn arm_chain(model: &Kinematics, arm: &str, dof: Option<&str>) -> anyhow::Result<Chain> {
     let part: Part = match arm {
         "right" | "right_arm" => Part::RightArm,
         "left" | "left_arm" => Part::LeftArm,
         other => bail!("unknown arm {other:?}: use right or left"),
     };
-    let mut chain = icub_chain(part, version.parse()?)?;
+    let mut chain = model.arm(part)?;
     if let Some(mask) = dof {
         let values: Vec<&str> = mask.split([',', ' ']).filter(|s| !s.is_empty()).collect();
         if values.len() != chain.len() {
@@ -87,7 +92,8 @@ fn json_of(s: &IkSolution) -> serde_json::Value {
 
 /// Runs `iolite ik`.
 pub fn run(args: &IkArgs) -> anyhow::Result<ExitCode> {
-    let chain = arm_chain(&args.arm, &args.version, args.dof.as_deref())?;
+    let model = model(&args.version, args.urdf.as_deref())?;
+    let chain = arm_chain(&model, &args.arm, args.dof.as_deref())?;
     let options = IkOptions::default();
     let q0 = neutral(&chain);
     if let Some(pose) = &args.pose {
@@ -203,10 +209,12 @@ mod tests {
             Ok(Target::Position(_))
         ));
         assert!(line_numbers("1 2 x").is_err());
-        assert!(arm_chain("middle", "v2", None).is_err());
-        assert!(arm_chain("right", "vX", None).is_err());
-        assert!(arm_chain("right", "v2", Some("1 0")).is_err());
-        let c = arm_chain("left", "v2", Some("0,0,0,1,1,1,1,1,1,1")).unwrap();
+        let v2 = model("v2", None).unwrap();
+        assert!(arm_chain(&v2, "middle", None).is_err());
+        assert!(model("vX", None).is_err());
+        assert!(model("v2", Some("iCubNowhere01")).is_err());
+        assert!(arm_chain(&v2, "right", Some("1 0")).is_err());
+        let c = arm_chain(&v2, "left", Some("0,0,0,1,1,1,1,1,1,1")).unwrap();
         assert_eq!(c.free()[..4], [false, false, false, true]);
     }
 }

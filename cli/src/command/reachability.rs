@@ -615,7 +615,8 @@ pub fn run(args: &ReachabilityArgs) -> anyhow::Result<ExitCode> {
             p.display()
         );
     }
-    let chain = super::ik::arm_chain(&args.arm, &args.version, None)?;
+    let model = super::ik::model(&args.version, args.urdf.as_deref())?;
+    let chain = super::ik::arm_chain(&model, &args.arm, None)?;
 
     let mut notes = Vec::new();
     let read = |p: &Path, notes: &mut Vec<String>| -> anyhow::Result<Scene> {
@@ -669,9 +670,9 @@ pub fn run(args: &ReachabilityArgs) -> anyhow::Result<ExitCode> {
     let b = &board;
     writeln!(
         out,
-        "GRASPA reachability: {} (iCub {}), board at x {:.3} y {:.3} z {:.3} m, yaw {:.1} deg in the root frame{}",
+        "GRASPA reachability: {} ({}), board at x {:.3} y {:.3} z {:.3} m, yaw {:.1} deg in the root frame{}",
         chain.name(),
-        args.version,
+        model.describe(),
         b.origin.x,
         b.origin.y,
         b.origin.z,
@@ -837,6 +838,7 @@ pub fn run(args: &ReachabilityArgs) -> anyhow::Result<ExitCode> {
         "arm": args.arm,
         "chain": chain.name(),
         "version": args.version,
+        "model": model.describe(),
         "board": {"x": b.origin.x, "y": b.origin.y, "z": b.origin.z, "yaw_deg": b.yaw_deg},
         "thresholds": {"pos_m": th.pos, "ori": th.ori, "ori_metric": th.metric.word()},
         "poses": total(&t_pred).0,

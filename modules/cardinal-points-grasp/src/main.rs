@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-const USAGE: &str = "cardinal-points-grasp [--name /graspProcessor] [--robot_version v2] \
+const USAGE: &str = "cardinal-points-grasp [--name /graspProcessor] [--robot_version v2] [--urdf FILE|ROBOT] \
 [--control_arms both|left|right] [--table_height -0.15] [--planner.w 0.5] [--from file.ron]";
 
 fn main() -> ExitCode {

@@ -4,8 +4,8 @@ use std::time::Duration;
 
 use iolite_grasp::{Arm, GraspPlan, GraspSettings, Hand, RankedGrasp, plan, raw_grasp_poses};
 use iolite_ports::{Bottle, Context, Module, ModuleError, Reply, Value, reply_to};
-use iolite_robots::Version;
 use iolite_robots::math::pose_to_wire;
+use iolite_robots::{Kinematics, KinematicsError, Version};
 use iolite_superquadric::Superquadric;
 use serde::{Deserialize, Serialize};
 
@@ -18,6 +18,9 @@ use crate::rpc::{GraspCommand, HandChoice, PlanAnswer, parse, superquadric_from_
 pub struct GraspModuleSettings {
     /// Kinematics version of the arms (`v1`, `v1.7`, `v2`, `v2.7`, `v3`).
     pub robot_version: String,
+    /// The robot's own URDF instead of iKin's DH tables: a file, or a robot name
+    /// (`iCubGenova04`) looked up in icub-models folders; its joint limits are used.
+    pub urdf: Option<String>,
     /// `both`, `left` or `right` (the original's `control-arms`).
     pub control_arms: String,
     /// The table's height, root z in metres (the original's `planar_obstacle (0 0 1 0.15)`).
@@ -30,6 +33,7 @@ impl Default for GraspModuleSettings {
     fn default() -> Self {
         Self {
             robot_version: "v2".into(),
+            urdf: None,
             control_arms: "both".into(),
             table_height: -0.15,
             planner: GraspSettings::default(),
@@ -231,12 +235,19 @@ impl Module for GraspModule {
             return Err(SettingError("table_height must be a number".into()).into());
         }
         s.planner.validate()?;
+        let model =
+            Kinematics::new(version, s.urdf.as_deref()).map_err(|e| SettingError(e.to_string()))?;
         let arms = hands
             .iter()
-            .map(|&h| Arm::icub(h, version, s.planner.torso_roll))
-            .collect::<Result<Vec<_>, _>>()?;
+            .map(|&h| {
+                let chain = model.arm(h.arm())?;
+                Ok(Arm::with_chain(h, chain, s.planner.torso_roll))
+            })
+            .collect::<Result<Vec<_>, KinematicsError>>()
+            .map_err(|e| SettingError(e.to_string()))?;
         log::info!(
-            "{version}: {} arm(s), table at z = {}",
+            "{}: {} arm(s), table at z = {}",
+            model.describe(),
             arms.len(),
             s.table_height
         );

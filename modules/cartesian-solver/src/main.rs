@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-const USAGE: &str = "cartesian-solver [--part right_arm|left_arm] [--robot_version v2] \
+const USAGE: &str = "cartesian-solver [--part right_arm|left_arm] [--robot_version v2] [--urdf FILE|ROBOT] \
 [--name /cartesianSolver/<part>] [--dof \"[0,0,0,1,1,1,1,1,1,1]\"] [--pos_tol 1e-4] [--from file.ron]";
 
 fn main() -> ExitCode {

@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use iolite_ports::{Bottle, Context, Module, ModuleError, Reply, Value, Vocab, reply_to};
-use iolite_robots::{Part, Version};
+use iolite_robots::{Kinematics, Part, Version};
 use serde::{Deserialize, Serialize};
 
 use crate::rpc::{SolverCommand, parse};
@@ -17,6 +17,9 @@ pub struct SolverSettings {
     pub part: String,
     /// Kinematics version (`v1`, `v1.7`, `v2`, `v2.7`, `v3`).
     pub robot_version: String,
+    /// The robot's own URDF instead of iKin's DH tables: a file, or a robot name
+    /// (`iCubGenova04`) looked up in icub-models folders; its joint limits are used.
+    pub urdf: Option<String>,
     /// DOF mask, 10 values (1 free, 0 blocked); iKin's configured default frees the arm only.
     pub dof: Vec<i64>,
     /// Rest posture, degrees, 10 values.
@@ -40,6 +43,7 @@ impl Default for SolverSettings {
         Self {
             part: "right_arm".into(),
             robot_version: "v2".into(),
+            urdf: None,
             dof: vec![0, 0, 0, 1, 1, 1, 1, 1, 1, 1],
             rest_pos: vec![0.0; 10],
             rest_weights: vec![1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
@@ -208,7 +212,9 @@ impl Module for SolverModule {
     fn configure(_ctx: &Context, s: SolverSettings) -> Result<Self, ModuleError> {
         let part: Part = s.part.parse()?;
         let version: Version = s.robot_version.parse()?;
-        let mut solver = ArmSolver::new(part, version).map_err(SettingError)?;
+        let model =
+            Kinematics::new(version, s.urdf.as_deref()).map_err(|e| SettingError(e.to_string()))?;
+        let mut solver = ArmSolver::new(part, &model).map_err(SettingError)?;
         solver.set_dof(&s.dof).map_err(SettingError)?;
         solver
             .set_rest(Some(&s.rest_pos), Some(&s.rest_weights))
@@ -226,7 +232,8 @@ impl Module for SolverModule {
         solver.options.max_iterations = s.max_iter;
         solver.options.restarts = s.restarts;
         log::info!(
-            "{part} {version}: {} joints, dof {:?}",
+            "{part} ({}): {} joints, dof {:?}",
+            model.describe(),
             solver.chain().len(),
             solver.dof()
         );

@@ -4,7 +4,7 @@
 
 use iolite_robots::ik::{IkOptions, IkSolution, RestPosture, Target, solve, solve_batch};
 use iolite_robots::math::{self, Pose, pose_to_wire};
-use iolite_robots::{Chain, Part, Version, icub_chain};
+use iolite_robots::{Chain, Kinematics, Part};
 
 /// Full pose or position only, as iKin's `pose full|xyz`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -52,16 +52,16 @@ pub fn pose_from_wire(v: &[f64; 7]) -> Result<Pose, String> {
 }
 
 impl ArmSolver {
-    /// The solver of `part` (an arm) at `version`, with iKin's configured defaults: torso
+    /// The solver of `part` (an arm) of `model`, with iKin's configured defaults: torso
     /// blocked (`dof (0 0 0 1 1 1 1 1 1 1)`) and pulled towards 0 when released.
     ///
     /// # Errors
     /// A reason for a part that is not an arm or a broken model.
-    pub fn new(part: Part, version: Version) -> Result<Self, String> {
+    pub fn new(part: Part, model: &Kinematics) -> Result<Self, String> {
         if !matches!(part, Part::RightArm | Part::LeftArm) {
             return Err(format!("{part} is not an arm"));
         }
-        let mut chain = icub_chain(part, version).map_err(|e| e.to_string())?;
+        let mut chain = model.arm(part).map_err(|e| e.to_string())?;
         for i in 0..3 {
             chain.set_free(i, false);
         }
@@ -256,10 +256,11 @@ impl ArmSolver {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use iolite_robots::Version;
 
     #[test]
     fn ask_reaches_a_reachable_pose_and_reports_an_unreachable_one() {
-        let mut s = ArmSolver::new(Part::RightArm, Version::default()).unwrap();
+        let mut s = ArmSolver::new(Part::RightArm, &Kinematics::dh(Version::default())).unwrap();
         let q_deg = [0.0, 0.0, 0.0, -40.0, 30.0, 20.0, 60.0, 10.0, -20.0, 5.0];
         let q: Vec<f64> = q_deg.iter().map(|v: &f64| v.to_radians()).collect();
         let goal = pose_to_wire(&s.chain().fk(&q).unwrap());
@@ -282,7 +283,7 @@ mod tests {
 
     #[test]
     fn settings_round_trip() {
-        let mut s = ArmSolver::new(Part::LeftArm, Version::default()).unwrap();
+        let mut s = ArmSolver::new(Part::LeftArm, &Kinematics::dh(Version::default())).unwrap();
         s.set_dof(&[1, 0, 1, 2, 2, 2, 2, 2, 2, 2]).unwrap();
         assert_eq!(s.dof(), vec![1, 0, 1, 1, 1, 1, 1, 1, 1, 1]);
         assert!(s.set_dof(&[1, 0]).is_err());
@@ -293,7 +294,7 @@ mod tests {
         s.set_rest(Some(&[1.0; 10]), None).unwrap();
         assert!((s.rest().0[0] - 1.0).abs() < 1e-12);
         assert_eq!(s.rest().1[0], 1.0);
-        assert!(ArmSolver::new(Part::RightEye, Version::default()).is_err());
+        assert!(ArmSolver::new(Part::RightEye, &Kinematics::dh(Version::default())).is_err());
     }
 
     #[test]

@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-const USAGE: &str = "gaze-ctrl [--name /iKinGazeCtrl] [--head_version v2] [--cameras_file icubEyes.ini] \
+const USAGE: &str = "gaze-ctrl [--name /iKinGazeCtrl] [--head_version v2] [--urdf FILE|ROBOT] [--cameras_file icubEyes.ini] \
 [--head /icub/head/state:o] [--torso /icub/torso/state:o] [--from file.ron [--context name]]";
 
 fn main() -> ExitCode {

@@ -10,7 +10,7 @@ use iolite_ports::{
     Publisher, Reply, Subscriber, Value, reply_to,
 };
 use iolite_robots::math::{Pose, Vector3, pose_to_wire};
-use iolite_robots::{GazeLimits, Head, Version, ray_midpoint};
+use iolite_robots::{GazeLimits, Head, Kinematics, Version, ray_midpoint};
 use serde::{Deserialize, Serialize};
 
 use crate::rpc::{Bound, Eye, Frame, GazeCommand, parse};
@@ -22,6 +22,10 @@ pub struct GazeSettings {
     /// iCub head version (`v1`, `v2`, `v2.10`, `v3`, ...). iKinGazeCtrl's code default is v1.0;
     /// current robots declare v2.x, which is iolite's default.
     pub head_version: String,
+    /// The robot's own URDF for the torso and neck instead of iKin's DH tables (the eyes stay
+    /// iKin's: icub-models has none): a file, or a robot name (`iCubGenova04`) looked up in
+    /// icub-models folders.
+    pub urdf: Option<String>,
     /// The head encoders port (6 values, degrees).
     pub head: String,
     /// The torso encoders port (3 values: yaw roll pitch, degrees).
@@ -40,6 +44,7 @@ impl Default for GazeSettings {
     fn default() -> Self {
         Self {
             head_version: "v2".into(),
+            urdf: None,
             head: "/icub/head/state:o".into(),
             torso: "/icub/torso/state:o".into(),
             cameras_file: None,
@@ -289,7 +294,12 @@ impl Module for GazeModule {
 
     fn configure(ctx: &Context, s: GazeSettings) -> Result<Self, ModuleError> {
         let version: Version = s.head_version.parse()?;
-        let mut head_model = Head::icub(version)?;
+        let model = Kinematics::new(version, s.urdf.as_deref())
+            .map_err(|e| GazeModuleError::Setting(e.to_string()))?;
+        let mut head_model = model
+            .head()
+            .map_err(|e| GazeModuleError::Setting(e.to_string()))?;
+        log::info!("head: {}", model.describe());
         if s.eye_tilt_min.partial_cmp(&s.eye_tilt_max) != Some(std::cmp::Ordering::Less) {
             return Err(
                 GazeModuleError::Setting("eye_tilt_min must be below eye_tilt_max".into()).into(),

@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-const USAGE: &str = "sfm [--name /SFM] [--stereo /yarpdataplayer/stereo:o] [--head_version v2] \
+const USAGE: &str = "sfm [--name /SFM] [--stereo /yarpdataplayer/stereo:o] [--head_version v2] [--urdf FILE|ROBOT] \
 [--cameras_file icubEyes.ini|calibration.ron] [--sfm_file SFM.ini] [--num_disp 96] \
 [--max_pair_dt 0.01] [--fill_holes false] [--from file.ron [--context name]]";
 

@@ -21,6 +21,10 @@ use crate::rpc::{SfmCommand, parse};
 pub struct SfmSettings {
     /// iCub head version (`v1`, `v2`, `v2.10`, `v3`, ...), for the eye poses.
     pub head_version: String,
+    /// The robot's own URDF for the torso and neck instead of iKin's DH tables (the eyes stay
+    /// iKin's: icub-models has none): a file, or a robot name (`iCubGenova04`) looked up in
+    /// icub-models folders.
+    pub urdf: Option<String>,
     /// The stereo frame port (both images and the encoders of their capture).
     pub stereo: String,
     /// The cameras: a robot's `icubEyes.ini` (intrinsics, and `[STEREO_DISPARITY]` if it has
@@ -49,6 +53,7 @@ impl Default for SfmSettings {
     fn default() -> Self {
         Self {
             head_version: "v2".into(),
+            urdf: None,
             stereo: "/yarpdataplayer/stereo:o".into(),
             cameras_file: None,
             sfm_file: None,

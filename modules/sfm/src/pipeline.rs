@@ -9,7 +9,7 @@ use iolite_calib::{
     StereoExtrinsics, parse_stereo_disparity_ini,
 };
 use iolite_ports::{CameraView, ModuleError, PixelFormat, PointXyzRgb, StereoHeader};
-use iolite_robots::{Head, Version};
+use iolite_robots::{Head, Kinematics, Version};
 use iolite_stereo::{GrayImage, Matcher, Params};
 
 use crate::SfmSettings;
@@ -132,8 +132,14 @@ impl StereoPipeline {
             .validate()?;
         }
         let calibration = load_calibration(&s)?;
+        let model = Kinematics::new(version, s.urdf.as_deref())
+            .map_err(|e| SfmModuleError::Setting(e.to_string()))?;
+        let head = model
+            .head()
+            .map_err(|e| SfmModuleError::Setting(e.to_string()))?;
+        log::info!("head: {}", model.describe());
         Ok(Self {
-            head: Head::icub(version)?,
+            head,
             configured_calibration: calibration.is_some(),
             calibration,
             cache: RectifyCache::new(s.apply_distortion),
