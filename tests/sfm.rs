@@ -489,3 +489,202 @@ fn a_robots_icub_eyes_and_sfm_ini_work_as_they_are() {
         String::from_utf8_lossy(&st.stderr)
     );
 }
+
+/// The real robots' `icubEyes.ini` files of `../shared/data/calib/robots` (fails loudly
+/// without them).
+fn robot_calibrations() -> Vec<std::path::PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/calib/robots");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| {
+            panic!(
+                "{}: {e}: the tests need ../shared/data beside the checkout",
+                dir.display()
+            )
+        })
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "ini"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 5, "{files:?}");
+    files
+}
+
+/// `key: value` of the first frame in `ground_truth/frames.ron`.
+fn frame_value(out: &Path, key: &str) -> f64 {
+    let text = std::fs::read_to_string(out.join("ground_truth/frames.ron")).unwrap();
+    let at = text.find(&format!("{key}: ")).unwrap() + key.len() + 2;
+    let end = text[at..].find([',', ')']).unwrap();
+    text[at..at + end].trim().parse().unwrap()
+}
+
+/// Every real robot's `icubEyes.ini` (five robots, both resolutions) drives the whole chain:
+/// `iolite sim` renders the isolated scene through that robot's cameras (intrinsics, lens
+/// distortion and its `[STEREO_DISPARITY]` extrinsics, which differ from the kinematics by
+/// up to 15 cm), and sfm, given the same file as it is, finds the rendered depths.
+#[test]
+fn every_real_robots_icub_eyes_ini_drives_sfm_to_the_true_depths() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let scenes = repo.join("scripts/scenes");
+    let isolated = std::fs::read_to_string(scenes.join("isolated.ron")).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    // Each robot as camCalib's undistorted images reach sfm; one also as the raw cameras'
+    // images, which sfm undistorts itself (`apply_distortion`).
+    let files = robot_calibrations();
+    let cases = files
+        .iter()
+        .map(|f| (f, false))
+        .chain(std::iter::once((&files[0], true)));
+    for (i, (ini, distorted)) in cases.enumerate() {
+        let calib = iolite_calib::StereoCalibration::from_file(ini)
+            .unwrap_or_else(|e| panic!("{}: {e}", ini.display()));
+        let scene = isolated
+            .replace(
+                "    image: (width: 320, height: 240),",
+                &format!(
+                    "    cameras: Some({:?}), distorted: {distorted},",
+                    ini.to_str().unwrap()
+                ),
+            )
+            .replace(
+                "file: \"objects/",
+                &format!("file: \"{}/objects/", scenes.display()),
+            );
+        let scene_file = tmp.path().join(format!("scene{i}.ron"));
+        std::fs::write(&scene_file, scene).unwrap();
+        let out = tmp.path().join(format!("rec{i}"));
+        let mut cmd = std::process::Command::new(crate::util::bin("iolite"));
+        cmd.args([
+            "sim",
+            "--scene",
+            scene_file.to_str().unwrap(),
+            "--frames",
+            "1",
+        ])
+        .arg("--out")
+        .arg(&out);
+        let sim = crate::util::output_within(cmd, b"", Duration::from_secs(120));
+        assert!(
+            sim.status.success(),
+            "{}: {}",
+            ini.display(),
+            String::from_utf8_lossy(&sim.stderr)
+        );
+        // The scene's disparities (the ground truth's largest, in steps of 16).
+        let (focal, baseline) = (
+            frame_value(&out, "rect_focal"),
+            frame_value(&out, "rect_baseline"),
+        );
+        let (gt, _) = ground_truth(&out, 0);
+        let largest = gt
+            .data
+            .iter()
+            .copied()
+            .filter(|d| d.is_finite())
+            .fold(0.0, f32::max);
+        // (at most the matcher's 256: nearer points are then out of its range)
+        let num_disp = (((f64::from(largest) + 4.0) / 16.0).ceil() as u32 * 16).min(256);
+        let d = domain(&format!("sfmrob{i}"));
+        let raw_ports = ["--left", "/icub/cam/left", "--right", "/icub/cam/right"];
+        let (_sfm, _player) = start(
+            &d,
+            &out,
+            if distorted { &raw_ports[..] } else { &[] },
+            &[
+                "--cameras_file",
+                ini.to_str().unwrap(),
+                "--num_disp",
+                &num_disp.to_string(),
+                "--apply_distortion",
+                &distorted.to_string(),
+            ],
+        );
+        let dom = Domain::named(&d).unwrap();
+        let node = dom.node("sfm-robot-test").unwrap();
+        let reader = disparity_reader(&node);
+        let (_, disp) = step_and_read(&d, &reader);
+        assert_eq!(
+            (disp.width, disp.height),
+            (calib.left.w, calib.left.h),
+            "{}",
+            ini.display()
+        );
+        assert_eq!((disp.width, disp.height), (gt.width, gt.height));
+        let z = |d: f32| focal * baseline / f64::from(d);
+        let (mut errors, mut truth) = (Vec::new(), 0usize);
+        for (k, (ours, t)) in disp.data.iter().zip(&gt.data).enumerate() {
+            // The scene within 1.5 m (table and objects, not the room behind) that the right
+            // camera sees too, right of the first `num_disp` columns, which block matchers
+            // (OpenCV's SGBM too) leave out: a 22 cm baseline leaves much of the image so.
+            let u = (k % disp.width as usize) as f32;
+            let in_range = *t < num_disp as f32;
+            if t.is_finite() && in_range && z(*t) < 1.5 && u - *t >= 0.0 && u >= num_disp as f32 {
+                truth += 1;
+                if ours.is_finite() {
+                    errors.push((z(*ours) - z(*t)).abs());
+                }
+            }
+        }
+        let valid = errors.len() as f64 / truth as f64;
+        let median_error = median(errors);
+        println!(
+            "{}{}: {}x{}, baseline {baseline:.4} m, {num_disp} disparities: median depth \
+             error {median_error:.4} m, {:.1} % of what both cameras see matched",
+            ini.file_name().unwrap().to_string_lossy(),
+            if distorted { " (raw images)" } else { "" },
+            disp.width,
+            disp.height,
+            100.0 * valid
+        );
+        // iCubGenova11's files put the eyes 22 cm apart, three times the others: at 0.4 m
+        // its views differ so much that occlusions leave half of the shared view unmatched.
+        let least = if baseline < 0.1 { 0.8 } else { 0.4 };
+        assert!(
+            median_error < 0.005 && valid > least,
+            "{}: median depth error {median_error} m, {valid} of what both cameras see matched",
+            ini.display()
+        );
+    }
+}
+
+#[test]
+fn a_broken_icub_eyes_ini_names_the_bad_line() {
+    let ini = &robot_calibrations()[0];
+    let text = std::fs::read_to_string(ini).unwrap();
+    let (n, line) = text
+        .lines()
+        .enumerate()
+        .find(|(_, l)| l.trim_start().starts_with("fx"))
+        .unwrap();
+    let broken = text.replacen(line, "fx  two-hundred", 1);
+    let err = iolite_calib::StereoCalibration::from_icub_eyes_ini(&broken).unwrap_err();
+    assert!(
+        err.to_string().starts_with(&format!("line {}:", n + 1)),
+        "{err}"
+    );
+    let hn = text.lines().position(|l| l.starts_with("HN")).unwrap();
+    let broken = text
+        .lines()
+        .map(|l| if l.starts_with("HN") { "HN (1 0 0)" } else { l })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let err = iolite_calib::StereoCalibration::from_icub_eyes_ini(&broken).unwrap_err();
+    assert!(
+        err.to_string().starts_with(&format!("line {}:", hn + 1)),
+        "{err}"
+    );
+    // sfm refuses it at start-up, naming the file and the line.
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("icubEyes.ini");
+    std::fs::write(&file, &broken).unwrap();
+    let d = domain("sfmbadini");
+    let mut cmd = std::process::Command::new(crate::util::bin("sfm"));
+    cmd.args(["--cameras_file", file.to_str().unwrap()])
+        .env("IOLITE_DOMAIN", &*d);
+    let out = crate::util::output_within(cmd, b"", Duration::from_secs(20));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("icubEyes.ini") && stderr.contains(&format!("line {}", hn + 1)),
+        "{stderr}"
+    );
+}

@@ -99,6 +99,20 @@ impl StereoCalibration {
         })
     }
 
+    /// Reads a calibration file: iolite's RON (`.ron`), else a robot's `icubEyes.ini`
+    /// ([`StereoCalibration::from_icub_eyes_ini`]).
+    ///
+    /// # Errors
+    /// [`CalibError::Io`] when the file cannot be read, else the reader's errors.
+    pub fn from_file(path: &std::path::Path) -> Result<Self, CalibError> {
+        let text = std::fs::read_to_string(path).map_err(|e| CalibError::Io(e.to_string()))?;
+        if path.extension().is_some_and(|e| e == "ron") {
+            Self::from_ron(&text)
+        } else {
+            Self::from_icub_eyes_ini(&text)
+        }
+    }
+
     /// Checks both intrinsics and the extrinsics.
     ///
     /// # Errors

@@ -174,6 +174,9 @@ pub enum CalibError {
     /// A value is out of range.
     #[error("invalid calibration: {0}")]
     Invalid(String),
+    /// The file could not be read.
+    #[error("{0}")]
+    Io(String),
 }
 
 #[cfg(test)]

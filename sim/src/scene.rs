@@ -26,8 +26,18 @@ pub struct Scene {
     pub objects: Vec<Object>,
     /// The robot version and where it looks.
     pub robot: Robot,
-    /// Image size: 320x240 (default) or 640x480.
+    /// Image size: 320x240 (default) or 640x480. Ignored when `cameras` is given.
     pub image: ImageSize,
+    /// A robot's camera calibration to render with (an `icubEyes.ini`, or iolite's
+    /// calibration RON; relative to the scene file): each camera's intrinsics and lens
+    /// distortion, the image size, and the `[STEREO_DISPARITY]` extrinsics when it has them.
+    /// Default: icub-main's intrinsics at `image`'s size, no distortion, the eyes where the
+    /// kinematics put them.
+    pub cameras: Option<PathBuf>,
+    /// Render the raw cameras' images, through the lens distortion of `cameras`, as
+    /// `/icub/cam/left` and `/icub/cam/right` give them. Default (false): camCalib's
+    /// undistorted images, as `/icub/camcalib/*/out` give them.
+    pub distorted: bool,
     /// The light.
     pub light: Light,
     /// Number of stereo frames to render (at least 1).
@@ -51,6 +61,8 @@ impl Default for Scene {
             objects: Vec::new(),
             robot: Robot::default(),
             image: ImageSize::default(),
+            cameras: None,
+            distorted: false,
             light: Light::default(),
             frames: 1,
             seed: 0,
@@ -352,6 +364,14 @@ pub enum SceneError {
         /// What is wrong.
         reason: String,
     },
+    /// The camera calibration file could not be read.
+    #[error("cameras {}: {reason}", path.display())]
+    Cameras {
+        /// The file, as resolved.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// The robot version is unknown.
     #[error("robot.version: {0}")]
     Version(#[from] ModelError),
@@ -457,8 +477,14 @@ impl Scene {
         {
             return invalid("robot.fixate", "must be finite");
         }
+        if self.distorted && self.cameras.is_none() {
+            return invalid(
+                "distorted",
+                "needs cameras (a calibration with lens distortion)",
+            );
+        }
         let ImageSize { width, height } = self.image;
-        if !matches!((width, height), (320, 240) | (640, 480)) {
+        if self.cameras.is_none() && !matches!((width, height), (320, 240) | (640, 480)) {
             return invalid(
                 "image",
                 &format!("size must be 320x240 or 640x480, got {width}x{height}"),

@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use iolite_calib::{Intrinsics, Resolution, StereoIntrinsics};
+use iolite_calib::{Intrinsics, Resolution, StereoCalibration};
 use iolite_robots::Head;
 use iolite_robots::math::{Point3, Pose, Rotation, Vector3};
 
@@ -19,16 +19,20 @@ use crate::shapes::{Hit, Mesh, Ray, Superquadric, TableTop, ray_box};
 /// [`Intrinsics::project`] puts at `(u, v)` falls in pixel `(u.round(), v.round())`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct View {
-    /// Intrinsics (distortion is ignored: the frames are rectified-free pinhole images).
+    /// Intrinsics, lens distortion included (the raw image a camera gives).
     pub intrinsics: Intrinsics,
     /// Camera frame to root frame.
     pub pose: Pose,
 }
 
 impl View {
-    /// The ray (root frame) through the pixel coordinates `(u, v)`.
+    /// The ray (root frame) through the pixel coordinates `(u, v)` of the raw image (through
+    /// the lens distortion, when the intrinsics have any).
     pub fn ray(&self, u: f64, v: f64) -> Ray {
         let k = &self.intrinsics;
+        // Where the distortion model cannot be inverted (far outside the image) the pinhole
+        // ray stands in.
+        let (u, v) = k.undistort_pixel(u, v).unwrap_or((u, v));
         let d = Vector3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
         Ray::new(
             Point3::from(self.pose.translation.vector),
@@ -36,10 +40,10 @@ impl View {
         )
     }
 
-    /// The pixel coordinates of a root-frame point, if it is in front of the camera.
+    /// The raw-image pixel coordinates of a root-frame point, if it is in front of the camera.
     pub fn project(&self, p: &Point3) -> Option<(f64, f64)> {
         self.intrinsics
-            .project(&self.pose.inverse_transform_point(p))
+            .project_distorted(&self.pose.inverse_transform_point(p))
     }
 }
 
@@ -110,7 +114,7 @@ impl Placed {
 pub struct World {
     scene: Scene,
     head: Head,
-    intrinsics: StereoIntrinsics,
+    calibration: StereoCalibration,
     head_deg: [f64; 6],
     table: TableTop,
     table_origin: Point3,
@@ -136,11 +140,23 @@ impl World {
             }
             None => scene.robot.head_deg,
         };
-        let resolution = if scene.image.width == 640 {
-            Resolution::Vga
-        } else {
-            Resolution::Qvga
+        let mut calibration = match &scene.cameras {
+            Some(file) => {
+                let path = base_dir.join(file);
+                StereoCalibration::from_file(&path).map_err(|e| SceneError::Cameras {
+                    path: path.clone(),
+                    reason: e.to_string(),
+                })?
+            }
+            None if scene.image.width == 640 => StereoCalibration::icub(Resolution::Vga),
+            None => StereoCalibration::icub(Resolution::Qvga),
         };
+        if !scene.distorted {
+            // camCalib's output: the same cameras with the distortion taken out.
+            for k in [&mut calibration.left, &mut calibration.right] {
+                (k.k1, k.k2, k.p1, k.p2) = (0.0, 0.0, 0.0, 0.0);
+            }
+        }
         let t = &scene.table;
         let table_z = t.z;
         let mut objects = Vec::with_capacity(scene.objects.len());
@@ -206,7 +222,7 @@ impl World {
         let light = Vector3::from(scene.light.direction).normalize();
         Ok(Self {
             head,
-            intrinsics: StereoIntrinsics::icub(resolution),
+            calibration,
             head_deg,
             table: TableTop {
                 half: [t.size[0] / 2.0, t.size[1] / 2.0],
@@ -262,13 +278,24 @@ impl World {
         head_deg: &[f64; 6],
     ) -> Result<(View, View), SceneError> {
         let (l, r) = self.head.eye_poses(torso_deg, head_deg)?;
+        // A calibrated pair puts the right eye where the calibration says, relative to the
+        // left one at these eye angles (as sfm reads it back).
+        let r = match &self.calibration.extrinsics {
+            Some(x) => x
+                .right_pose(&l, [head_deg[3], head_deg[4], head_deg[5]])
+                .map_err(|e| SceneError::Cameras {
+                    path: self.scene.cameras.clone().unwrap_or_default(),
+                    reason: e.to_string(),
+                })?,
+            None => r,
+        };
         Ok((
             View {
-                intrinsics: self.intrinsics.left,
+                intrinsics: self.calibration.left,
                 pose: l,
             },
             View {
-                intrinsics: self.intrinsics.right,
+                intrinsics: self.calibration.right,
                 pose: r,
             },
         ))

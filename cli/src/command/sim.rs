@@ -232,8 +232,14 @@ fn write_recording(world: &World, frames: &[StereoFrame], out: &Path) -> anyhow:
     let ppm = PartKind::Image {
         format: ImageFileFormat::Ppm,
     };
-    let mut left = rec.create_part("left", "/icub/camcalib/left/out", ppm)?;
-    let mut right = rec.create_part("right", "/icub/camcalib/right/out", ppm)?;
+    // Raw cameras' images come from /icub/cam/*, undistorted ones from camCalib.
+    let (left_port, right_port) = if world.scene().distorted {
+        ("/icub/cam/left", "/icub/cam/right")
+    } else {
+        ("/icub/camcalib/left/out", "/icub/camcalib/right/out")
+    };
+    let mut left = rec.create_part("left", left_port, ppm)?;
+    let mut right = rec.create_part("right", right_port, ppm)?;
     let mut head = rec.create_part("head", "/icub/head/state:o", PartKind::Bottle)?;
     let mut torso = rec.create_part("torso", "/icub/torso/state:o", PartKind::Bottle)?;
     let gt = out.join("ground_truth");

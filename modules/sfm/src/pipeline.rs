@@ -71,13 +71,7 @@ fn load_calibration(s: &SfmSettings) -> Result<Option<StereoCalibration>, SfmMod
     let mut calibration = match &s.cameras_file {
         None => None,
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|e| calibration_error(path, e))?;
-            let parsed = if path.extension().is_some_and(|e| e == "ron") {
-                StereoCalibration::from_ron(&text)
-            } else {
-                StereoCalibration::from_icub_eyes_ini(&text)
-            };
-            Some(parsed.map_err(|e| calibration_error(path, e))?)
+            Some(StereoCalibration::from_file(path).map_err(|e| calibration_error(path, e))?)
         }
     };
     if let Some(path) = &s.sfm_file {
