@@ -289,3 +289,127 @@ fn the_manager_refuses_malformed_commands_and_unknown_objects() {
     assert_eq!(rpc(&d, "/mgrt/human:rpc", &["home"]), "[ack] home");
     assert_eq!(rpc(&d, "/mgrt/human:rpc", &["names"]), "[ack] ()");
 }
+
+/// Rewrites the sim recording at `from` as another lab's dumper would have written it into
+/// `to`: cameras as JPEG and PNG parts and encoders under other port names, nested folders,
+/// CRLF line ends, and both time columns (`--txTime --rxTime`), the second 3 ms later.
+fn foreign_copy(from: &Path, to: &Path, with_torso: bool) {
+    use iolite_recording::{ImageFileFormat, PartKind, Payload, Recording, RecordingWriter};
+    let rec = Recording::open(from).unwrap();
+    let writer = RecordingWriter::create(to).unwrap();
+    let image = |format| PartKind::Image { format };
+    let plan = [
+        ("left", "camLeft", "/lab/cam/0", image(ImageFileFormat::Jpg)),
+        (
+            "right",
+            "camRight",
+            "/lab/cam/1",
+            image(ImageFileFormat::Png),
+        ),
+        ("head", "neck", "/lab/neck/state:o", PartKind::Bottle),
+        ("torso", "waist", "/lab/waist/state:o", PartKind::Bottle),
+    ];
+    for (source, name, port, kind) in plan {
+        if source == "torso" && !with_torso {
+            continue;
+        }
+        let part = rec.part(source).unwrap();
+        let mut w = writer.create_part(name, port, kind).unwrap();
+        for (i, e) in part.entries.iter().enumerate() {
+            match &e.payload {
+                Payload::Bottle(text) => w.write_bottle(e.seq, e.stamp, text).unwrap(),
+                Payload::Image { .. } => w
+                    .write_image(e.seq, e.stamp, &part.load_image(i).unwrap())
+                    .unwrap(),
+            }
+        }
+        w.finish().unwrap();
+        // Nested: session/robot/<group>/<name>; two time columns; CRLF.
+        let group = if kind == PartKind::Bottle {
+            "joints"
+        } else {
+            "cams"
+        };
+        let nested = to.join("robot").join(group);
+        std::fs::create_dir_all(&nested).unwrap();
+        std::fs::rename(to.join(name), nested.join(name)).unwrap();
+        let dir = nested.join(name);
+        let info = std::fs::read_to_string(dir.join("info.log")).unwrap();
+        let info = info
+            .replace("Stamp: tx;", "Stamp: tx+rx;")
+            .replace('\n', "\r\n");
+        std::fs::write(dir.join("info.log"), info).unwrap();
+        let data = std::fs::read_to_string(dir.join("data.log")).unwrap();
+        let data: String = data
+            .lines()
+            .map(|l| {
+                let mut words = l.splitn(3, ' ');
+                let (seq, stamp, rest) = (
+                    words.next().unwrap(),
+                    words.next().unwrap(),
+                    words.next().unwrap(),
+                );
+                let rx: f64 = stamp.parse::<f64>().unwrap() + 0.003;
+                format!("{seq} {stamp} {rx:.6} {rest}\r\n")
+            })
+            .collect();
+        std::fs::write(dir.join("data.log"), data).unwrap();
+    }
+    std::fs::copy(from.join("objects.txt"), to.join("objects.txt")).unwrap();
+}
+
+#[test]
+fn the_demo_finds_the_cameras_and_encoders_of_a_foreign_recording() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sim = tmp.path().join("sim");
+    crate::util::simulate(&sim, 4);
+    let foreign = tmp.path().join("foreign");
+    foreign_copy(&sim, &foreign, true);
+    let d = domain("demofor");
+    let out = tmp.path().join("out");
+    let run = demo(
+        &d,
+        &[
+            "--recording",
+            foreign.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--time-column",
+            "2",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    for said in [
+        "left: part robot_cams_camLeft (/lab/cam/0",
+        "right: part robot_cams_camRight (/lab/cam/1",
+        "head: part robot_joints_neck (/lab/neck/state:o",
+        "by its content",
+    ] {
+        assert!(stderr.contains(said), "{said:?} not in {stderr}");
+    }
+    let json = json_of(&run);
+    assert!(json["frames"].as_u64().unwrap() >= 1, "{json}");
+    let objects = json["objects"].as_array().unwrap();
+    assert_eq!(objects.len(), true_centres(&sim).len(), "{json}");
+    assert!(objects.iter().all(|o| o["ok"] == true), "{json}");
+
+    // Without a torso part: the demo says what is missing and what there is.
+    let lacking = tmp.path().join("lacking");
+    foreign_copy(&sim, &lacking, false);
+    let run = demo(
+        &d,
+        &[
+            "--recording",
+            lacking.to_str().unwrap(),
+            "--out",
+            tmp.path().join("out2").to_str().unwrap(),
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success());
+    assert!(
+        stderr.contains("lacks torso") && stderr.contains("robot_joints_neck"),
+        "{stderr}"
+    );
+}

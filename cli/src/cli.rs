@@ -98,9 +98,27 @@ pub struct DemoArgs {
     #[arg(long)]
     pub names: Option<PathBuf>,
     /// End with one JSON line: `objects`, a list of `{name, ok, hand, pose, ik_pos_err,
-    /// total_ms, ...}`.
+    /// total_ms, ...}`, and `frames`, the stereo frames that reached sfm.
     #[arg(long)]
     pub json: bool,
+    /// The recording's left camera: a recorded port or a part name (default: found by the
+    /// parts' names, ports and content, and said).
+    #[arg(long, value_name = "PORT|PART")]
+    pub left: Option<String>,
+    /// The right camera, as --left.
+    #[arg(long, value_name = "PORT|PART")]
+    pub right: Option<String>,
+    /// The head encoders (6 numbers a message), as --left.
+    #[arg(long, value_name = "PORT|PART")]
+    pub head: Option<String>,
+    /// The torso encoders (3 numbers a message), as --left.
+    #[arg(long, value_name = "PORT|PART")]
+    pub torso: Option<String>,
+    /// Which time column drives replay when data.log has two (yarpdatadumper's --txTime
+    /// --rxTime): 1, the sender's stamp, or 2, the time of reception (yarpdataplayer's
+    /// --withExtraTimeCol).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
+    pub time_column: u8,
 }
 
 /// Settings of sfm's stereo matcher shared by the stereo commands.

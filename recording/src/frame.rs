@@ -166,20 +166,46 @@ impl Frame {
 
     /// Encodes as PNG (8-bit RGB or 8-bit grey).
     pub fn to_png(&self) -> Result<Vec<u8>, FrameError> {
+        self.encode_with(|out, color| {
+            image::codecs::png::PngEncoder::new(out).write_image(
+                &self.data,
+                self.width,
+                self.height,
+                color,
+            )
+        })
+    }
+
+    /// Encodes as JPEG at quality 95 (what yarpdatadumper's OpenCV writes by default).
+    pub fn to_jpeg(&self) -> Result<Vec<u8>, FrameError> {
+        self.encode_with(|out, color| {
+            image::codecs::jpeg::JpegEncoder::new_with_quality(out, 95).write_image(
+                &self.data,
+                self.width,
+                self.height,
+                color,
+            )
+        })
+    }
+
+    /// Checks the frame and runs `write` (an encoder writing into the buffer it is given, in
+    /// the frame's colour type).
+    fn encode_with(
+        &self,
+        write: impl FnOnce(&mut Vec<u8>, image::ExtendedColorType) -> image::ImageResult<()>,
+    ) -> Result<Vec<u8>, FrameError> {
         self.check()?;
         let color = match self.format {
             PixelFormat::Rgb8 => image::ExtendedColorType::Rgb8,
             PixelFormat::Mono8 => image::ExtendedColorType::L8,
         };
         let mut out = Vec::new();
-        image::codecs::png::PngEncoder::new(&mut out)
-            .write_image(&self.data, self.width, self.height, color)
-            .map_err(|e| FrameError::Unsupported(e.to_string()))?;
+        write(&mut out, color).map_err(|e| FrameError::Unsupported(e.to_string()))?;
         Ok(out)
     }
 
     /// Decodes an image file's bytes: binary PPM/PGM with maxval 255, 8-bit RGB or grey PNG,
-    /// or JPEG where the `image` crate was built with JPEG support. The format is found from
+    /// or JPEG. The format is found from
     /// the content, not the name. `path` only names the file in errors.
     pub fn decode(bytes: &[u8], path: &Path) -> Result<Frame, LoadError> {
         let corrupt = |message: String| LoadError::Corrupt {

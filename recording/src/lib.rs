@@ -70,6 +70,7 @@ mod info;
 mod pfm;
 mod ply;
 mod read;
+mod sources;
 mod stamps;
 mod write;
 
@@ -79,5 +80,6 @@ pub use info::{ImageFileFormat, Info, ParseError, PartKind, StampKind};
 pub use pfm::FloatImage;
 pub use ply::write_ply;
 pub use read::{DATA_FILE, INFO_FILE, OpenError, Part, Recording, discover_parts, is_part_dir};
+pub use sources::{Found, Source, Sources};
 pub use stamps::{latest_at_or_before, nearest};
 pub use write::{Clock, PartWriter, RecordingWriter, WriteError, create_root};

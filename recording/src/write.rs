@@ -207,15 +207,10 @@ impl PartWriter {
             });
         }
         match kind {
-            PartKind::Bottle
-            | PartKind::Image {
-                format: ImageFileFormat::Ppm | ImageFileFormat::Png,
-            } => {}
-            PartKind::Image {
-                format: ImageFileFormat::Jpg,
+            PartKind::Bottle | PartKind::Image { .. } => {}
+            PartKind::Depth | PartKind::DepthCompressed => {
+                return Err(WriteError::UnsupportedKind { kind });
             }
-            | PartKind::Depth
-            | PartKind::DepthCompressed => return Err(WriteError::UnsupportedKind { kind }),
         }
         create_new_dir(dir)?;
 
@@ -357,7 +352,7 @@ impl PartWriter {
         let bytes = match format {
             ImageFileFormat::Png => frame.to_png(),
             ImageFileFormat::Ppm => frame.to_pnm(),
-            ImageFileFormat::Jpg => return Err(WriteError::UnsupportedKind { kind: self.kind }),
+            ImageFileFormat::Jpg => frame.to_jpeg(),
         }
         .map_err(invalid)?;
         let file = format!("{:08}.{}", self.images, format.extension(frame.format));

@@ -285,13 +285,7 @@ fn writer_rejects_bad_input() {
             Err(WriteError::InvalidPort { .. })
         ));
     }
-    for kind in [
-        PartKind::Depth,
-        PartKind::DepthCompressed,
-        PartKind::Image {
-            format: ImageFileFormat::Jpg,
-        },
-    ] {
+    for kind in [PartKind::Depth, PartKind::DepthCompressed] {
         assert!(matches!(
             writer.create_part("x", "/p", kind),
             Err(WriteError::UnsupportedKind { .. })

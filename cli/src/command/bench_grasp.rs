@@ -19,7 +19,7 @@ use serde_json::json;
 
 use crate::cli::BenchGraspArgs;
 use crate::command::demo::{
-    Manager, ObjectResult, application, is_ack, read_grasp_reply, read_names, reason, teach,
+    Manager, ObjectResult, Replay, application, is_ack, read_grasp_reply, read_names, reason, teach,
 };
 use crate::command::quantile::{nearest_rank, sorted};
 use crate::command::run_app::Application;
@@ -73,7 +73,7 @@ fn bench(args: &BenchGraspArgs, scratch: &std::path::Path) -> anyhow::Result<Exi
             ModuleName::new(&format!("/iolite/bench{}", std::process::id()))?,
             domain.clone(),
         )?;
-        let mut app = application(args.segmentation, &recording, scratch)?;
+        let mut app = application(args.segmentation, &recording, &Replay::icub(), scratch)?;
         for m in app.modules.iter_mut().filter(|m| m.binary == "data-player") {
             m.args.extend(["--autoplay".to_owned(), "false".to_owned()]);
         }

@@ -30,6 +30,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, bail};
 use iolite_ports::{Bottle, Context, Domain, ModuleName, PortName, RpcClient, Value};
+use iolite_recording::{Recording, Source};
 use serde::Serialize;
 
 use crate::cli::{DemoArgs, SegmentationMethod};
@@ -43,6 +44,9 @@ pub const DEFAULT_SCENE: &str = "isolated";
 const APP: &str = include_str!("../../../scripts/apps/iol-grasping.ron");
 /// The manager's RPC port.
 const MANAGER: &str = "/iolStateMachineHandler/human:rpc";
+
+/// sfm's RPC port in the application.
+const SFM_RPC: &str = "/SFM/rpc";
 /// How long each module may take to start.
 const START_TIMEOUT: Duration = Duration::from_secs(30);
 /// How long the pipeline may take to deliver its first complete frame.
@@ -113,14 +117,15 @@ pub fn run(domain: Option<&str>, args: &DemoArgs) -> anyhow::Result<ExitCode> {
         Some(name) => (false, Domain::named(name)?),
         None => (true, Domain::named(&format!("demo{}", std::process::id()))?),
     };
-    let result = run_demo(&domain, args, &recording, &out, names.as_deref());
+    let replay = replay_settings(&recording, args)?;
+    let result = run_demo(&domain, args, &recording, &replay, &out, names.as_deref());
     if private {
         // SAFETY: the domain is this run's own (named after its process id); every module
         // has been stopped and every port of this process dropped when run_demo returned.
         unsafe { domain.release() };
     }
-    let results = result?;
-    print_results(&results, args.json)?;
+    let (results, frames) = result?;
+    print_results(&results, frames, args.json)?;
     eprintln!("demo: wrote {}", out.display());
     Ok(if results.iter().all(|r| r.ok) {
         ExitCode::SUCCESS
@@ -178,10 +183,74 @@ pub(super) fn read_names(path: &Path) -> anyhow::Result<Vec<(String, f64, f64)>>
     Ok(names)
 }
 
-/// The application, adapted to this run: the recording, the segmentation, the output folder.
+/// data-player's settings for the recording: its cameras and encoders, found by their
+/// parts' names, ports and content or given, said on standard error; an error naming what is
+/// missing and the parts there are.
+fn replay_settings(recording: &Path, args: &DemoArgs) -> anyhow::Result<Replay> {
+    let rec = Recording::open(recording)
+        .with_context(|| format!("cannot open the recording {}", recording.display()))?;
+    let given = [&args.left, &args.right, &args.head, &args.torso].map(|a| a.as_deref());
+    let sources = rec.sources(given);
+    eprint!("demo: recording {}:\n{sources}", recording.display());
+    let missing = sources.missing();
+    if !missing.is_empty() {
+        let parts: Vec<String> = rec
+            .parts
+            .iter()
+            .map(|p| format!("{} ({}, {:?})", p.name, p.port().unwrap_or("-"), p.kind()))
+            .collect();
+        bail!(
+            "the recording lacks {}: give --{} PORT|PART (its parts: {})",
+            missing
+                .iter()
+                .map(|(s, _)| s.word())
+                .collect::<Vec<_>>()
+                .join(", "),
+            missing[0].0.word(),
+            parts.join("; ")
+        );
+    }
+    let mut settings = Vec::new();
+    for source in Source::ALL {
+        let found = sources.get(source).expect("nothing is missing");
+        settings.extend([format!("--{}", source.word()), found.port.clone()]);
+    }
+    settings.extend(["--time_column".to_owned(), args.time_column.to_string()]);
+    Ok(Replay {
+        player: settings,
+        left_port: sources
+            .get(Source::Left)
+            .expect("nothing is missing")
+            .port
+            .clone(),
+    })
+}
+
+/// How a recording is replayed: data-player's settings, and the port its left camera comes
+/// out on (which the segmentation and the manager read).
+pub(super) struct Replay {
+    /// data-player's arguments.
+    pub(super) player: Vec<String>,
+    /// The left camera's port.
+    pub(super) left_port: String,
+}
+
+impl Replay {
+    /// The shipped application's ports (a recording made by `iolite sim` or on an iCub).
+    pub(super) fn icub() -> Self {
+        Self {
+            player: Vec::new(),
+            left_port: "/icub/camcalib/left/out".to_owned(),
+        }
+    }
+}
+
+/// The application, adapted to this run: the recording and how it is replayed, the
+/// segmentation, the output folder.
 pub(super) fn application(
     segmentation: SegmentationMethod,
     recording: &Path,
+    replay: &Replay,
     out: &Path,
 ) -> anyhow::Result<App> {
     let mut app: App = ron::from_str(APP).context("the embedded application file")?;
@@ -190,6 +259,13 @@ pub(super) fn application(
         SegmentationMethod::Lbp => "lbp-extract",
     };
     for m in &mut app.modules {
+        if matches!(
+            m.binary.as_str(),
+            "mask-segmentation" | "lbp-extract" | "iol-manager"
+        ) {
+            m.args
+                .extend(["--image".to_owned(), replay.left_port.clone()]);
+        }
         match m.binary.as_str() {
             "mask-segmentation" | "lbp-extract" => m.binary = seg.to_owned(),
             "data-player" => {
@@ -198,6 +274,7 @@ pub(super) fn application(
                         *a = recording.to_string_lossy().into_owned();
                     }
                 }
+                m.args.extend_from_slice(&replay.player);
             }
             "memory" => {
                 for a in &mut m.args {
@@ -253,14 +330,15 @@ fn run_demo(
     domain: &Domain,
     args: &DemoArgs,
     recording: &Path,
+    replay: &Replay,
     out: &Path,
     names: Option<&[(String, f64, f64)]>,
-) -> anyhow::Result<Vec<ObjectResult>> {
+) -> anyhow::Result<(Vec<ObjectResult>, Option<u64>)> {
     let ctx = Context::new(
         ModuleName::new(&format!("/iolite/demo{}", std::process::id()))?,
         domain.clone(),
     )?;
-    let app = application(args.segmentation, recording, out)?;
+    let app = application(args.segmentation, recording, replay, out)?;
     eprintln!("demo: starting {} modules", app.modules.len());
     let started = Instant::now();
     let application = Application::start(app, &ctx, domain, START_TIMEOUT)?;
@@ -287,6 +365,7 @@ fn run_demo(
         })
     };
     let results = teach_and_grasp(&ctx, names);
+    let frames = sfm_frames(&ctx);
     stop.store(true, Ordering::Relaxed);
     let (application, watch_error) = watcher
         .join()
@@ -299,7 +378,23 @@ fn run_demo(
     if let Some(e) = watch_error {
         bail!("watching the modules: {e}");
     }
-    results
+    Ok((results?, frames))
+}
+
+/// The stereo frames sfm has matched (its `stats`), `None` when it does not answer.
+fn sfm_frames(ctx: &Context) -> Option<u64> {
+    let client = RpcClient::open(ctx.node(), PortName::new(SFM_RPC).ok()?).ok()?;
+    let reply = client
+        .call(&Bottle::parse("stats").ok()?, Duration::from_secs(5))
+        .ok()?;
+    reply
+        .iter()
+        .filter_map(Value::as_list)
+        .find_map(|g| {
+            let is_frames = g.get(0)?.as_word()? == "frames";
+            is_frames.then(|| g.get(1)?.as_int()).flatten()
+        })
+        .map(|n| n.max(0) as u64)
 }
 
 /// Teaches every name (or names the first frame's blobs), then grasps every object.
@@ -475,7 +570,7 @@ pub(super) fn read_grasp_reply(b: &Bottle, r: &mut ObjectResult) {
     }
 }
 
-fn print_results(results: &[ObjectResult], json: bool) -> anyhow::Result<()> {
+fn print_results(results: &[ObjectResult], frames: Option<u64>, json: bool) -> anyhow::Result<()> {
     println!(
         "| object | hand | pose (x y z ax ay az theta) | cost | IK error mm | cloud ms | superquadric ms | grasp ms | IK ms | total ms |"
     );
@@ -517,7 +612,10 @@ fn print_results(results: &[ObjectResult], json: bool) -> anyhow::Result<()> {
         );
     }
     if json {
-        println!("{}", serde_json::json!({ "objects": results }));
+        println!(
+            "{}",
+            serde_json::json!({ "objects": results, "frames": frames })
+        );
     }
     Ok(())
 }

@@ -44,6 +44,10 @@ pub struct PlayerSettings {
     pub max_pair_dt: f64,
     /// Largest age of the encoders relative to the left image, seconds.
     pub max_encoder_dt: f64,
+    /// Which time column of `data.log` drives replay when a part has two (yarpdatadumper's
+    /// `--txTime --rxTime`): 1, the sender's stamp (default), or 2, the time of reception,
+    /// as yarpdataplayer's `--withExtraTimeCol`.
+    pub time_column: u8,
 }
 
 impl Default for PlayerSettings {
@@ -60,6 +64,7 @@ impl Default for PlayerSettings {
             stereo: true,
             max_pair_dt: 0.010,
             max_encoder_dt: 0.050,
+            time_column: 1,
         }
     }
 }
@@ -125,7 +130,13 @@ pub struct PlayerModule {
 impl PlayerModule {
     fn load(&mut self, ctx: &Context, dir: &Path) -> Result<(), PlayerError> {
         self.loaded = None; // release the old ports first: the new recording may reuse them
-        let recording = Recording::open(dir)?;
+        let mut recording = Recording::open(dir)?;
+        if self.settings.time_column == 2 {
+            let parts = recording.use_second_time_column();
+            log::info!(
+                "replaying by the time of reception (second time column) in {parts} part(s)"
+            );
+        }
         let missing: Vec<String> = recording
             .parts
             .iter()
@@ -435,6 +446,13 @@ impl Module for PlayerModule {
     const RPC_SUFFIX: &'static str = "/rpc:i";
 
     fn configure(ctx: &Context, settings: PlayerSettings) -> Result<Self, ModuleError> {
+        if !matches!(settings.time_column, 1 | 2) {
+            return Err(PlayerError::Setting(format!(
+                "time_column is 1 or 2, got {}",
+                settings.time_column
+            ))
+            .into());
+        }
         if !(settings.speed.is_finite() && settings.speed > 0.0) {
             return Err(
                 PlayerError::Setting(format!("speed must be > 0, got {}", settings.speed)).into(),
