@@ -15,6 +15,7 @@ mod memory;
 mod ports_publish_subscribe;
 mod python_mask_publisher;
 mod reachability;
+mod real_icub_pair;
 mod record_and_replay;
 mod rpc_round_trips;
 mod run_application;
