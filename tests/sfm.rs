@@ -401,6 +401,63 @@ fn disparity_and_eval_stereo_commands() {
     assert!(!missing.status.success());
 }
 
+/// Starts a player and sfm on `out` (as [`start`]) with a robot's calibration files.
+fn start_with_files(d: &str, out: &Path, eyes_ini: &Path, sfm_ini: &Path) -> (Proc, Proc) {
+    let files = [
+        "--cameras_file",
+        eyes_ini.to_str().unwrap(),
+        "--sfm_file",
+        sfm_ini.to_str().unwrap(),
+    ];
+    start(d, out, &[], &files)
+}
+
+/// icub-main's default 320x240 intrinsics written as a robot's `icubEyes.ini`.
+fn write_default_icub_eyes(path: &Path) {
+    let cams = StereoIntrinsics::icub(Resolution::Qvga);
+    let group = |name: &str, k: &iolite_calib::Intrinsics| {
+        format!(
+            "[{name}]\nprojection pinhole\ndrawCenterCross 0\nw {}\nh {}\nfx {}\nfy {}\ncx {}\ncy {}\nk1 {}\nk2 {}\np1 {}\np2 {}\n\n",
+            k.w, k.h, k.fx, k.fy, k.cx, k.cy, k.k1, k.k2, k.p1, k.p2
+        )
+    };
+    std::fs::write(
+        path,
+        group("CAMERA_CALIBRATION_LEFT", &cams.left)
+            + &group("CAMERA_CALIBRATION_RIGHT", &cams.right),
+    )
+    .unwrap();
+}
+
+/// The right←left extrinsics of frame `i`'s eye poses and its eye angles.
+fn true_extrinsics(rec: &Recording, i: usize) -> (nalgebra::Matrix4<f64>, [f64; 3]) {
+    let (torso, head) = encoders(rec, i);
+    let (l, r) = Head::icub(Version::default())
+        .unwrap()
+        .eye_poses(&torso, &head)
+        .unwrap();
+    let eyes = [head[3], head[4], head[5]];
+    (
+        iolite_calib::StereoExtrinsics::from_poses(&l, &r, eyes).hn,
+        eyes,
+    )
+}
+
+/// An `SFM.ini` holding `hn` measured at `eyes`.
+fn sfm_ini_text(hn: &nalgebra::Matrix4<f64>, eyes: [f64; 3]) -> String {
+    let values: Vec<String> = (0..4)
+        .flat_map(|i| (0..4).map(move |j| (i, j)))
+        .map(|(i, j)| format!("{:.12}", hn[(i, j)]))
+        .collect();
+    format!(
+        "[STEREO_DISPARITY]\nHN ({})\neyes ({} {} {})\n",
+        values.join(" "),
+        eyes[0],
+        eyes[1],
+        eyes[2]
+    )
+}
+
 #[test]
 fn a_robots_icub_eyes_and_sfm_ini_work_as_they_are() {
     let tmp = tempfile::tempdir().unwrap();
@@ -409,54 +466,13 @@ fn a_robots_icub_eyes_and_sfm_ini_work_as_they_are() {
     let rec = Recording::open(&out).unwrap();
     // The robot's own files: icub-main's default intrinsics in icubEyes.ini syntax, and the
     // extrinsics SFM's `save` would write for the eye poses of frame 0.
-    let cams = StereoIntrinsics::icub(Resolution::Qvga);
-    let group = |name: &str, k: &iolite_calib::Intrinsics| {
-        format!(
-            "[{name}]\nprojection pinhole\ndrawCenterCross 0\nw {}\nh {}\nfx {}\nfy {}\ncx {}\ncy {}\nk1 {}\nk2 {}\np1 {}\np2 {}\n\n",
-            k.w, k.h, k.fx, k.fy, k.cx, k.cy, k.k1, k.k2, k.p1, k.p2
-        )
-    };
     let eyes_ini = tmp.path().join("icubEyes.ini");
-    std::fs::write(
-        &eyes_ini,
-        group("CAMERA_CALIBRATION_LEFT", &cams.left)
-            + &group("CAMERA_CALIBRATION_RIGHT", &cams.right),
-    )
-    .unwrap();
-    let (torso, head) = encoders(&rec, 0);
-    let (l, r) = Head::icub(Version::default())
-        .unwrap()
-        .eye_poses(&torso, &head)
-        .unwrap();
-    let hn = iolite_calib::StereoExtrinsics::from_poses(&l, &r, [head[3], head[4], head[5]]).hn;
-    let values: Vec<String> = (0..4)
-        .flat_map(|i| (0..4).map(move |j| (i, j)))
-        .map(|(i, j)| format!("{:.12}", hn[(i, j)]))
-        .collect();
+    write_default_icub_eyes(&eyes_ini);
+    let (hn, eyes) = true_extrinsics(&rec, 0);
     let sfm_ini = tmp.path().join("SFM.ini");
-    std::fs::write(
-        &sfm_ini,
-        format!(
-            "[STEREO_DISPARITY]\nHN ({})\neyes ({} {} {})\n",
-            values.join(" "),
-            head[3],
-            head[4],
-            head[5]
-        ),
-    )
-    .unwrap();
+    std::fs::write(&sfm_ini, sfm_ini_text(&hn, eyes)).unwrap();
     let d = domain("sfmcal");
-    let (_sfm, _player) = start(
-        &d,
-        &out,
-        &[],
-        &[
-            "--cameras_file",
-            eyes_ini.to_str().unwrap(),
-            "--sfm_file",
-            sfm_ini.to_str().unwrap(),
-        ],
-    );
+    let (_sfm, _player) = start_with_files(&d, &out, &eyes_ini, &sfm_ini);
     let dom = Domain::named(&d).unwrap();
     let node = dom.node("sfm-cal-test").unwrap();
     let reader = disparity_reader(&node);
@@ -687,4 +703,158 @@ fn a_broken_icub_eyes_ini_names_the_bad_line() {
         stderr.contains("icubEyes.ini") && stderr.contains(&format!("line {}", hn + 1)),
         "{stderr}"
     );
+}
+
+/// Median vertical misalignment (px) of the scene's points (from frame `seq`'s ground truth,
+/// through the true cameras) in the rectification of extrinsics `hn` at the true left pose.
+fn misalignment(out: &Path, rec: &Recording, seq: usize, hn: &nalgebra::Matrix4<f64>) -> f64 {
+    let truth = rectification(rec, seq);
+    let (gt, _) = ground_truth(out, seq);
+    let (left, right) = (
+        *truth.camera_pose(Side::Left),
+        *truth.camera_pose(Side::Right),
+    );
+    let ext = iolite_calib::StereoExtrinsics {
+        hn: *hn,
+        eyes_deg: [0.0; 3],
+    };
+    let assumed = ext.right_pose(&left, [0.0; 3]).unwrap();
+    let cams = StereoIntrinsics::icub(Resolution::Qvga);
+    let rect = Rectification::new(&left, &assumed, &cams.left, &cams.right).unwrap();
+    let k = truth.intrinsics;
+    let row = |side: Side, camera_point: nalgebra::Vector3<f64>| {
+        let r = rect.camera_from_rectified(side).inverse() * camera_point;
+        rect.intrinsics.fy * r.y / r.z + rect.intrinsics.cy
+    };
+    let mut gaps = Vec::new();
+    for v in (0..gt.height as usize).step_by(6) {
+        for u in (0..gt.width as usize).step_by(6) {
+            let d = f64::from(gt.data[v * gt.width as usize + u]);
+            if !(d.is_finite() && d > 1.0) {
+                continue;
+            }
+            let z = truth.depth_of_disparity(d);
+            let local = Point3::new(
+                (u as f64 - k.cx) * z / k.fx,
+                (v as f64 - k.cy) * z / k.fy,
+                z,
+            );
+            let p = truth.left * local;
+            let l = row(Side::Left, left.inverse_transform_point(&p).coords);
+            let r = row(Side::Right, right.inverse_transform_point(&p).coords);
+            gaps.push((r - l).abs());
+        }
+    }
+    median(gaps)
+}
+
+/// SFM's recalibration: sfm starts with extrinsics knocked by 0.8 deg about the cameras' x
+/// axis, 0.5 deg about z and the baseline tilted by 1 deg (what misaligns the rows);
+/// `calibrate` on the current pair brings the vertical misalignment of the rectified images
+/// (measured on the scene's own points through the true cameras) under 0.5 px and the depth
+/// error back to that of the true calibration; `getH` gives the new extrinsics and `save`
+/// writes them, keeping the old file.
+#[test]
+fn calibrate_recovers_knocked_extrinsics_and_save_keeps_the_old_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("rec");
+    simulate(&out, 3);
+    let rec = Recording::open(&out).unwrap();
+    let eyes_ini = tmp.path().join("icubEyes.ini");
+    write_default_icub_eyes(&eyes_ini);
+    let (hn, eyes) = true_extrinsics(&rec, 0);
+    let knock =
+        nalgebra::Rotation3::from_euler_angles(0.8_f64.to_radians(), 0.0, 0.5_f64.to_radians())
+            .to_homogeneous();
+    let mut knocked = knock * hn;
+    // The baseline tilted by 1 deg (its length kept).
+    let t = knocked.fixed_view::<3, 1>(0, 3).into_owned();
+    let tilt =
+        nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), 1_f64.to_radians());
+    knocked.fixed_view_mut::<3, 1>(0, 3).copy_from(&(tilt * t));
+    let sfm_ini = tmp.path().join("SFM.ini");
+    let knocked_text = sfm_ini_text(&knocked, eyes);
+    std::fs::write(&sfm_ini, &knocked_text).unwrap();
+    let d = domain("sfmrecal");
+    let (_sfm, _player) = start_with_files(&d, &out, &eyes_ini, &sfm_ini);
+    let dom = Domain::named(&d).unwrap();
+    let node = dom.node("sfm-recal-test").unwrap();
+    let reader = disparity_reader(&node);
+    let (seq, disp) = step_and_read(&d, &reader);
+    let (gt, labels) = ground_truth(&out, seq as usize);
+    let before = score(&rectification(&rec, seq as usize), &disp, &gt, &labels);
+    let misaligned = misalignment(&out, &rec, seq as usize, &knocked);
+
+    let reply = rpc(&d, "/sfmt/rpc", &["calibrate"]);
+    assert!(
+        reply.starts_with("\"ACK\"") || reply.starts_with("ACK"),
+        "{reply}"
+    );
+    let h = numbers(&rpc(&d, "/sfmt/rpc", &["getH"]));
+    assert_eq!(h.len(), 16);
+    let found = nalgebra::Matrix4::from_row_slice(&h);
+    let rot = |m: &nalgebra::Matrix4<f64>| {
+        nalgebra::Rotation3::from_matrix(&m.fixed_view::<3, 3>(0, 0).into_owned())
+    };
+    let error_deg = rot(&found).angle_to(&rot(&hn)).to_degrees();
+    let axis = (rot(&found) * rot(&hn).inverse())
+        .scaled_axis()
+        .map(f64::to_degrees);
+    println!(
+        "rotation error about x y z (deg): {:.3} {:.3} {:.3}",
+        axis.x, axis.y, axis.z
+    );
+    let tdir = |m: &nalgebra::Matrix4<f64>| m.fixed_view::<3, 1>(0, 3).normalize();
+    println!(
+        "baseline direction error (deg): {:.3}",
+        tdir(&found).angle(&tdir(&hn)).to_degrees()
+    );
+    let aligned = misalignment(&out, &rec, seq as usize, &found);
+    let (seq2, disp2) = step_and_read(&d, &reader);
+    let (gt2, labels2) = ground_truth(&out, seq2 as usize);
+    let after = score(&rectification(&rec, seq2 as usize), &disp2, &gt2, &labels2);
+    println!(
+        "knocked: misalignment {misaligned:.2} px, median depth error {:.4} m, {:.1} % valid; \
+         calibrated ({reply}): rotation {error_deg:.3} deg from the truth, misalignment \
+         {aligned:.2} px, median depth error {:.4} m, {:.1} % valid",
+        before.median_error,
+        100.0 * before.valid_share,
+        after.median_error,
+        100.0 * after.valid_share
+    );
+    assert!(
+        misaligned > 1.5,
+        "the knock misaligns the pair: {misaligned}"
+    );
+    assert!(
+        aligned < 0.5,
+        "vertical misalignment after calibrate: {aligned} px"
+    );
+    assert!(error_deg < 0.1, "rotation {error_deg} deg from the truth");
+    assert!(
+        after.median_error < 0.002 && after.valid_share > 0.8,
+        "after calibrate: {} m, {} valid",
+        after.median_error,
+        after.valid_share
+    );
+
+    // save: the file now holds getH's extrinsics, the knocked one is kept beside it.
+    let saved = rpc(&d, "/sfmt/rpc", &["save"]);
+    assert!(
+        saved.contains("ACK") && saved.contains("SFM.ini.bak"),
+        "{saved}"
+    );
+    let backup = tmp.path().join("SFM.ini.bak");
+    assert_eq!(std::fs::read_to_string(&backup).unwrap(), knocked_text);
+    let written =
+        iolite_calib::parse_stereo_disparity_ini(&std::fs::read_to_string(&sfm_ini).unwrap())
+            .unwrap();
+    let h_now = numbers(&rpc(&d, "/sfmt/rpc", &["getH"]));
+    let at_saved = written.hn_at(written.eyes_deg).unwrap();
+    for (a, b) in at_saved.transpose().iter().zip(&h_now) {
+        assert!((a - b).abs() < 1e-6, "{at_saved} vs {h_now:?}");
+    }
+    // A second save keeps the first backup and makes another.
+    assert!(rpc(&d, "/sfmt/rpc", &["save"]).contains("SFM.ini.bak.2"));
+    assert_eq!(std::fs::read_to_string(&backup).unwrap(), knocked_text);
 }

@@ -192,6 +192,87 @@ pub fn parse_stereo_disparity_ini(text: &str) -> Result<StereoExtrinsics, CalibE
     stereo_disparity(IniGroup::require(text, STEREO_DISPARITY)?)
 }
 
+/// `text` with its `[STEREO_DISPARITY]` group's `HN` and `eyes` set to `extrinsics` (the
+/// group is added at the end when missing); every other line is kept as it was.
+pub fn with_stereo_disparity(text: &str, extrinsics: &StereoExtrinsics) -> String {
+    let hn: Vec<String> = (0..4)
+        .flat_map(|r| (0..4).map(move |c| (r, c)))
+        .map(|(r, c)| format!("{:.9}", extrinsics.hn[(r, c)]))
+        .collect();
+    let [t, v, g] = extrinsics.eyes_deg;
+    let group = [
+        format!("HN ({})", hn.join(" ")),
+        format!("eyes ({t} {v} {g})"),
+    ];
+    let header = format!("[{STEREO_DISPARITY}]");
+    let mut out = Vec::new();
+    let mut inside = false;
+    let mut written = false;
+    for line in text.lines() {
+        let trimmed = strip_comment(line).trim();
+        if trimmed.starts_with('[') {
+            inside = trimmed == header;
+            out.push(line.to_owned());
+            if inside {
+                out.extend(group.iter().cloned());
+                written = true;
+            }
+            continue;
+        }
+        let key = trimmed.split_whitespace().next().unwrap_or("");
+        if inside && (key == "HN" || key == "eyes") {
+            continue;
+        }
+        out.push(line.to_owned());
+    }
+    if !written {
+        if out.last().is_some_and(|l| !l.trim().is_empty()) {
+            out.push(String::new());
+        }
+        out.push(header);
+        out.extend(group);
+    }
+    out.join("\n") + "\n"
+}
+
+/// Saves `extrinsics` into the file at `path` as [`with_stereo_disparity`] writes them. An
+/// existing file is first copied to `<path>.bak` (`.bak.2`, `.bak.3`, ... when that exists:
+/// no backup is overwritten); the new text is written beside and renamed over the file, so
+/// the file is never half written. Returns the backup, if there was a file.
+///
+/// # Errors
+/// The file system's.
+pub fn save_stereo_disparity(
+    path: &std::path::Path,
+    extrinsics: &StereoExtrinsics,
+) -> std::io::Result<Option<std::path::PathBuf>> {
+    let old = match std::fs::read_to_string(path) {
+        Ok(text) => Some(text),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(e),
+    };
+    let backup = match &old {
+        None => None,
+        Some(_) => {
+            let name = path.file_name().unwrap_or_default().to_string_lossy();
+            let free = (1..)
+                .map(|n| match n {
+                    1 => path.with_file_name(format!("{name}.bak")),
+                    n => path.with_file_name(format!("{name}.bak.{n}")),
+                })
+                .find(|p| !p.exists())
+                .expect("some backup name is free");
+            std::fs::copy(path, &free)?;
+            Some(free)
+        }
+    };
+    let text = with_stereo_disparity(old.as_deref().unwrap_or(""), extrinsics);
+    let partial = path.with_extension("saving");
+    std::fs::write(&partial, text)?;
+    std::fs::rename(&partial, path)?;
+    Ok(backup)
+}
+
 /// The group name SFM keeps its extrinsics under.
 pub(crate) const STEREO_DISPARITY: &str = "STEREO_DISPARITY";
 
@@ -284,6 +365,38 @@ HN (0.984808 0.0 -0.173648 -0.068 -0.003031 0.999848 -0.017187 0.0005 0.173622 0
 QL (1 0 0 -160  0 1 0 -120  0 0 0 219  0 0 14.7 0) // ignored
 QR (1 0 0 -160 0 1 0 -120 0 0 0 219 0 0 14.7 0)
 ";
+
+    #[test]
+    fn saving_extrinsics_keeps_the_rest_of_the_file_and_every_backup() {
+        let ext = StereoExtrinsics {
+            hn: nalgebra::Matrix4::new(
+                1.0, 0.0, 0.0, -0.068, 0.0, 1.0, 0.0, 0.001, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+            ),
+            eyes_deg: [0.0, 1.0, 5.0],
+        };
+        let text = "[CAMERA_CALIBRATION_LEFT]\nfx 219\n\n[STEREO_DISPARITY]\nQL (0 0)\nHN (1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1)\n\n[OTHER]\nx 1\n";
+        let out = with_stereo_disparity(text, &ext);
+        assert!(out.contains("fx 219") && out.contains("QL (0 0)") && out.contains("[OTHER]"));
+        assert_eq!(parse_stereo_disparity_ini(&out).unwrap(), ext);
+        assert_eq!(out.matches("HN (").count(), 1);
+        // A file without the group gets it appended.
+        let appended = with_stereo_disparity("[CAMERA_CALIBRATION_LEFT]\nfx 219\n", &ext);
+        assert_eq!(parse_stereo_disparity_ini(&appended).unwrap(), ext);
+
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("SFM.ini");
+        assert_eq!(save_stereo_disparity(&path, &ext).unwrap(), None);
+        std::fs::write(&path, text).unwrap();
+        let first = save_stereo_disparity(&path, &ext).unwrap().unwrap();
+        assert_eq!(std::fs::read_to_string(&first).unwrap(), text);
+        let second = save_stereo_disparity(&path, &ext).unwrap().unwrap();
+        assert_ne!(first, second);
+        assert_eq!(
+            std::fs::read_to_string(&first).unwrap(),
+            text,
+            "no backup is overwritten"
+        );
+    }
 
     #[test]
     fn reads_both_eyes_and_defaults_missing_distortion() {

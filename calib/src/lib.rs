@@ -35,7 +35,9 @@ use thiserror::Error;
 
 pub use calibration::StereoCalibration;
 pub use extrinsics::{RIGIDITY_TOLERANCE, StereoExtrinsics};
-pub use ini::{parse_icub_eyes_ini, parse_stereo_disparity_ini};
+pub use ini::{
+    parse_icub_eyes_ini, parse_stereo_disparity_ini, save_stereo_disparity, with_stereo_disparity,
+};
 pub use rectify::{Rectification, Side};
 pub use rectify_map::{RectifyCache, RectifyMap, RemapError};
 

@@ -32,7 +32,11 @@ impl View {
         let k = &self.intrinsics;
         // Where the distortion model cannot be inverted (far outside the image) the pinhole
         // ray stands in.
-        let (u, v) = k.undistort_pixel(u, v).unwrap_or((u, v));
+        let (u, v) = if self.distorted() {
+            k.undistort_pixel(u, v).unwrap_or((u, v))
+        } else {
+            (u, v)
+        };
         let d = Vector3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
         Ray::new(
             Point3::from(self.pose.translation.vector),
@@ -42,8 +46,18 @@ impl View {
 
     /// The raw-image pixel coordinates of a root-frame point, if it is in front of the camera.
     pub fn project(&self, p: &Point3) -> Option<(f64, f64)> {
-        self.intrinsics
-            .project_distorted(&self.pose.inverse_transform_point(p))
+        let local = self.pose.inverse_transform_point(p);
+        if self.distorted() {
+            self.intrinsics.project_distorted(&local)
+        } else {
+            self.intrinsics.project(&local)
+        }
+    }
+
+    /// Whether the intrinsics have lens distortion.
+    fn distorted(&self) -> bool {
+        let k = &self.intrinsics;
+        [k.k1, k.k2, k.p1, k.p2].iter().any(|c| *c != 0.0)
     }
 }
 

@@ -22,6 +22,7 @@
 
 pub mod module;
 pub mod pipeline;
+pub mod recalibrate;
 pub mod reconstruction;
 pub mod rpc;
 

@@ -201,6 +201,64 @@ impl SfmModule {
                     ));
                 }
             }
+            SfmCommand::Calibrate => match self.pipeline.recalibrate() {
+                Ok(found) => {
+                    log::info!(
+                        "calibrate: {} of {} matches agree; vertical misalignment {:.2} px -> {:.2} px",
+                        found.inliers,
+                        found.matches,
+                        found.misalignment_px.0,
+                        found.misalignment_px.1
+                    );
+                    out.push(Value::String("ACK".into()));
+                    for (k, v) in [
+                        ("matches", Value::Int(found.matches as i64)),
+                        ("inliers", Value::Int(found.inliers as i64)),
+                        (
+                            "misalignment_before_px",
+                            Value::Float(found.misalignment_px.0),
+                        ),
+                        (
+                            "misalignment_after_px",
+                            Value::Float(found.misalignment_px.1),
+                        ),
+                    ] {
+                        out.push(Value::List(
+                            Bottle::new().with(Value::String(k.into())).with(v),
+                        ));
+                    }
+                }
+                Err(why) => {
+                    out.push(Value::String("NACK".into()));
+                    out.push(Value::String(why));
+                }
+            },
+            SfmCommand::GetH => match self.pipeline.extrinsics() {
+                Some(x) => {
+                    for r in 0..4 {
+                        for c in 0..4 {
+                            out.push(Value::Float(x.hn[(r, c)]));
+                        }
+                    }
+                }
+                None => {
+                    out.push(Value::String("NACK".into()));
+                    out.push(Value::String("no stereo frame has been matched yet".into()));
+                }
+            },
+            SfmCommand::Save => match self.pipeline.save_extrinsics() {
+                Ok((file, backup)) => {
+                    out.push(Value::String("ACK".into()));
+                    out.push(Value::String(file.display().to_string()));
+                    if let Some(b) = backup {
+                        out.push(Value::String(b.display().to_string()));
+                    }
+                }
+                Err(why) => {
+                    out.push(Value::String("NACK".into()));
+                    out.push(Value::String(why));
+                }
+            },
             SfmCommand::Stats => {
                 let s = *self.pipeline.stats();
                 for (k, v) in [
@@ -304,6 +362,9 @@ impl Module for SfmModule {
             "cart2stereo X Y Z: uL vL uR vR",
             "setNumDisp n: multiple of 32",
             "stats: frames, dropped_pairs, bad_frames, map_rebuilds, last_frame_ms",
+            "calibrate: the extrinsics estimated again from the current pair (ACK and its matches, or NACK why)",
+            "getH: the 4x4 right<-left extrinsics in use, row by row",
+            "save: the extrinsics in use written to sfm_file, the old file kept as .bak",
         ]
         .map(String::from)
         .to_vec()

@@ -13,6 +13,7 @@ use iolite_robots::{Head, Kinematics, Version};
 use iolite_stereo::{GrayImage, Matcher, Params};
 
 use crate::SfmSettings;
+use crate::recalibrate::{Recalibration, extrinsics_of, recalibrate};
 use crate::reconstruction::Reconstruction;
 
 /// Errors of the module's configuration.
@@ -105,6 +106,8 @@ pub struct StereoPipeline {
     rect_left: Vec<u8>,
     rect_right: Vec<u8>,
     last: Option<Reconstruction>,
+    /// Eye tilt, version and vergence of the last matched frame, degrees.
+    last_eyes: [f64; 3],
     stats: SfmStats,
 }
 
@@ -141,6 +144,7 @@ impl StereoPipeline {
             matcher: None,
             rect_left: Vec::new(),
             rect_right: Vec::new(),
+            last_eyes: [0.0; 3],
             last: None,
             stats: SfmStats::default(),
         })
@@ -328,7 +332,71 @@ impl StereoPipeline {
             Some(last) => last.replace(rect, disparity),
             None => self.last = Some(Reconstruction::new(rect, disparity.clone())),
         }
+        self.last_eyes = eyes;
         Ok(Outcome::Matched)
+    }
+
+    /// SFM's `calibrate`: estimates the extrinsics again from the last matched pair and uses
+    /// them from the next frame on (see [`crate::recalibrate`]).
+    ///
+    /// # Errors
+    /// A reason: no frame yet, or the pair does not allow it.
+    pub fn recalibrate(&mut self) -> Result<Recalibration, String> {
+        let last = self
+            .last
+            .as_ref()
+            .ok_or("no stereo frame has been matched yet")?;
+        let rect = last.rectification();
+        let size = (rect.intrinsics.w as usize, rect.intrinsics.h as usize);
+        let max_disp = self.matcher.as_ref().map_or(96, |m| m.params().max_disp);
+        let found = recalibrate(
+            rect,
+            &self.rect_left,
+            &self.rect_right,
+            size,
+            max_disp,
+            self.last_eyes,
+        )?;
+        let calibration = self
+            .calibration
+            .as_mut()
+            .ok_or("no calibration is in use")?;
+        calibration.extrinsics = Some(found.extrinsics);
+        Ok(found)
+    }
+
+    /// SFM's `getH`: the extrinsics in use at the last frame's eye angles (calibrated, or the
+    /// kinematics' when none is), `None` before the first frame.
+    pub fn extrinsics(&self) -> Option<StereoExtrinsics> {
+        let last = self.last.as_ref()?;
+        let calibrated = self.calibration.as_ref().and_then(|c| c.extrinsics);
+        Some(match calibrated {
+            Some(x) => StereoExtrinsics {
+                hn: x.hn_at(self.last_eyes).ok()?,
+                eyes_deg: self.last_eyes,
+            },
+            None => extrinsics_of(last.rectification(), self.last_eyes),
+        })
+    }
+
+    /// SFM's `save`: writes the extrinsics in use to `sfm_file` (its `[STEREO_DISPARITY]`
+    /// group, the rest of the file kept), the old file kept beside it as a backup. Returns the
+    /// file and the backup.
+    ///
+    /// # Errors
+    /// A reason: no frame yet, no `sfm_file`, or the file cannot be written.
+    pub fn save_extrinsics(&self) -> Result<(PathBuf, Option<PathBuf>), String> {
+        let extrinsics = self
+            .extrinsics()
+            .ok_or("no stereo frame has been matched yet")?;
+        let path = self
+            .settings
+            .sfm_file
+            .clone()
+            .ok_or("no sfm_file is set: give one (SFM.ini) to save to")?;
+        let backup = iolite_calib::save_stereo_disparity(&path, &extrinsics)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok((path, backup))
     }
 
     /// The left camera of the last matched frame, as a cloud's [`CameraView`] (its original,

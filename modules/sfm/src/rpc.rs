@@ -64,6 +64,12 @@ pub enum SfmCommand {
     SetNumDisp(i64),
     /// `stats`.
     Stats,
+    /// `calibrate`: the extrinsics estimated again from the current pair.
+    Calibrate,
+    /// `getH`: the extrinsics in use, 16 numbers.
+    GetH,
+    /// `save`: the extrinsics in use written to the SFM file.
+    Save,
 }
 
 fn number(v: Option<&Value>, what: &str) -> Result<f64, String> {
@@ -187,6 +193,9 @@ pub fn parse(b: &Bottle) -> Result<SfmCommand, String> {
         ))),
         "setNumDisp" => Ok(SfmCommand::SetNumDisp(integer(arg(1), "n")?)),
         "stats" => Ok(SfmCommand::Stats),
+        "calibrate" => Ok(SfmCommand::Calibrate),
+        "getH" => Ok(SfmCommand::GetH),
+        "save" => Ok(SfmCommand::Save),
         other => Err(format!("unknown command {other:?} (try help)")),
     }
 }
@@ -254,7 +263,6 @@ mod tests {
             "Flood3D 1 2 -1",
             "1 2 3",
             "cart2stereo 1 2",
-            "calibrate",
         ] {
             assert!(p(bad).is_err(), "{bad} was accepted");
         }
