@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
-# Stereo benchmark on the Middlebury 2003 quarter-size pairs (Teddy, Cones):
-# OpenCV StereoSGBM (all four modes) as the baseline, then iolite's `eval-stereo`,
-# same metric definitions, same machine, same run.
+# Stereo benchmark on every Middlebury pair of the dataset folder (2003, 2005, 2006, 2014):
+# OpenCV StereoSGBM (all four modes, and SGBM followed by the WLS filter) as the baseline, then
+# iolite's `eval-stereo`, same pairs, disparity ranges and metric definitions, same machine,
+# same run.
 #
 #   scripts/bench-stereo.sh [stereo_opencv.py options, e.g. --threads 2 --repeat 7 --save-dir DIR]
 #
 # Environment:
-#   DATASET   folder holding teddy/ and cones/ (default ../shared/data/stereo/middlebury,
-#             relative to the repo root)
+#   DATASET   folder of pair folders (default ../shared/data/stereo/middlebury, relative to
+#             the repo root)
 #   NO_BUILD  set to 1 to skip `cargo build --release -p iolite` and use target/release/iolite as is
 #
 # The combined output is printed and written to scripts/bench/runs/<date>-stereo.txt
@@ -18,9 +19,8 @@ set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
 
-OPENCV_PIN="opencv-python-headless==4.12.0.88"
+OPENCV_PIN="opencv-contrib-python-headless==4.12.0.88"
 NUMPY_PIN="numpy==2.2.6"
-MAX_DISP=64
 
 die() { echo "bench-stereo.sh: error: $*" >&2; exit 1; }
 git_state() {
@@ -33,14 +33,10 @@ git_state() {
 DATASET="${DATASET:-../shared/data/stereo/middlebury}"
 [[ -d "$DATASET" ]] || die "dataset folder '$DATASET' not found (relative to $repo); set DATASET"
 DATASET="$(cd "$DATASET" && pwd)"
-for pair in teddy cones; do
-    for f in im2.png im6.png disp2.png; do
-        [[ -f "$DATASET/$pair/$f" ]] || die "dataset file '$DATASET/$pair/$f' is missing"
-    done
-done
+ls "$DATASET"/*/ >/dev/null 2>&1 || die "dataset folder '$DATASET' holds no pair folders"
 
 # --- Python environment ------------------------------------------------------
-venv="$repo/.venv"
+venv="$repo/.venv-bench"   # its own: the pins differ from scripts/python/requirements.txt
 py="$venv/bin/python"
 if [[ ! -x "$py" ]]; then
     echo "bench-stereo.sh: creating $venv" >&2
@@ -48,7 +44,7 @@ if [[ ! -x "$py" ]]; then
 fi
 want_cv="${OPENCV_PIN#*==}"; want_cv="${want_cv%.*}"   # 4.12.0.88 -> cv2.__version__ 4.12.0
 want_np="${NUMPY_PIN#*==}"
-have="$("$py" -c 'import cv2, numpy; print(cv2.__version__, numpy.__version__)' 2>/dev/null || true)"
+have="$("$py" -c 'import cv2, numpy; cv2.ximgproc; print(cv2.__version__, numpy.__version__)' 2>/dev/null || true)"
 if [[ "$have" != "$want_cv $want_np" ]]; then
     echo "bench-stereo.sh: installing $OPENCV_PIN $NUMPY_PIN into $venv" >&2
     "$py" -m pip install --quiet --disable-pip-version-check "$OPENCV_PIN" "$NUMPY_PIN" \
@@ -61,7 +57,7 @@ cpu="$(sed -n 's/^model name[[:space:]]*: //p' /proc/cpuinfo 2>/dev/null | head 
 {
     echo "# stereo benchmark — $(date +%F), $(nproc) cores, ${cpu:-unknown CPU}"
     echo "# command: scripts/bench-stereo.sh $*"
-    echo "# dataset: $DATASET (Middlebury 2003 teddy, cones; quarter size; left im2, right im6, gt disp2 = disparity x4, 0 unknown)"
+    echo "# dataset: $DATASET (every pair folder; layouts, ground-truth scales and disparity ranges as stereo_opencv.py and eval-stereo print them)"
     echo "# git: $(git_state)"
     echo
     echo "## OpenCV StereoSGBM"
@@ -72,7 +68,7 @@ cpu="$(sed -n 's/^model name[[:space:]]*: //p' /proc/cpuinfo 2>/dev/null | head 
 {
     echo
     echo "## iolite eval-stereo"
-    echo "# command: target/release/iolite eval-stereo --dataset $DATASET --max-disp $MAX_DISP"
+    echo "# command: target/release/iolite eval-stereo --dataset $DATASET"
 } | tee -a "$log"
 
 iolite_rc=0
@@ -88,7 +84,7 @@ if [[ $iolite_rc -eq 0 ]]; then
         echo "# FAILED: target/release/iolite does not exist" | tee -a "$log"
         iolite_rc=1
     else
-        target/release/iolite eval-stereo --dataset "$DATASET" --max-disp "$MAX_DISP" 2>&1 \
+        target/release/iolite eval-stereo --dataset "$DATASET" 2>&1 \
             | tee -a "$log" || iolite_rc=$?
         if [[ $iolite_rc -ne 0 ]]; then
             echo "# FAILED: iolite eval-stereo exited $iolite_rc" | tee -a "$log"

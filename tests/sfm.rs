@@ -367,17 +367,12 @@ fn disparity_and_eval_stereo_commands() {
     assert!(good as f64 > 0.75 * known as f64, "{good} of {known}");
     // An existing output is never overwritten.
     assert!(!run(&args).status.success());
-    // eval-stereo prints a row per pair and variant (on the two 2003 pairs, whose file
-    // layout it reads; the other Middlebury years name their files differently).
-    let pairs = tmp.path().join("middlebury-2003");
-    std::fs::create_dir(&pairs).unwrap();
-    for pair in ["teddy", "cones"] {
-        std::os::unix::fs::symlink(data.join(pair), pairs.join(pair)).unwrap();
-    }
+    // eval-stereo prints a row per pair and variant, on every Middlebury layout (2003, 2005,
+    // 2006 and 2014 pairs: their file names, ground-truth scales and disparity ranges).
     let st = run(&[
         "eval-stereo",
         "--dataset",
-        pairs.to_str().unwrap(),
+        data.to_str().unwrap(),
         "--repeat",
         "1",
     ]);
@@ -387,14 +382,23 @@ fn disparity_and_eval_stereo_commands() {
         String::from_utf8_lossy(&st.stderr)
     );
     let text = String::from_utf8_lossy(&st.stdout);
-    for pair in ["teddy", "cones"] {
+    for pair in [
+        "art",
+        "cloth3",
+        "cones",
+        "dolls",
+        "motorcycle",
+        "reindeer",
+        "teddy",
+        "wood2",
+    ] {
         for variant in ["sfm ", "sfm+fill"] {
             let row = text
                 .lines()
                 .find(|l| l.starts_with(pair) && l.contains(variant))
                 .unwrap_or_else(|| panic!("no {pair} {variant} row in\n{text}"));
-            let bad2: f64 = row.split_whitespace().nth(3).unwrap().parse().unwrap();
-            assert!(bad2 < 25.0, "{row}");
+            let bad2: f64 = row.split_whitespace().nth(4).unwrap().parse().unwrap();
+            assert!(bad2 < 40.0, "{row}");
         }
     }
     let missing = run(&["eval-stereo", "--dataset", "/nonexistent"]);

@@ -155,13 +155,20 @@ pub struct DisparityArgs {
 /// `iolite eval-stereo`
 #[derive(Debug, Args)]
 pub struct EvalStereoArgs {
-    /// A folder of pairs, each a sub-folder with im2.png (left), im6.png (right) and
-    /// disp2.png (left ground truth x 4, 0 unknown), e.g. ../shared/data/stereo/middlebury.
+    /// A folder of Middlebury pairs, one sub-folder each, e.g. ../shared/data/stereo/middlebury:
+    /// 2003 (im2.png, im6.png, disp2.png = disparity x 4), 2005/2006 (view1.png, view5.png,
+    /// disp1.png = disparity x 3 for third-size images under 560 px wide, x 2 for half-size
+    /// ones) or 2014 (im0.png, im1.png, disp0.pfm, inf unknown); 0 is unknown.
     #[arg(long)]
     pub dataset: PathBuf,
-    /// Matcher settings (without --fill both the plain and the filled variant are scored).
-    #[command(flatten)]
-    pub matcher: MatcherArgs,
+    /// Disparities searched: 0..N for every pair (default: per pair, 64 for 2003 and 2014,
+    /// 96 for third-size 2005, 128 for half-size 2005/2006).
+    #[arg(long)]
+    pub max_disp: Option<usize>,
+    /// Score only the variant that fills invalid pixels (default: both the plain and the
+    /// filled variant).
+    #[arg(long)]
+    pub fill: bool,
     /// Timed runs per pair (the median is printed).
     #[arg(long, default_value_t = 7)]
     pub repeat: usize,

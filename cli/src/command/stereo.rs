@@ -116,47 +116,108 @@ pub fn disparity(args: &DisparityArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// One pair of a dataset: its name and its three files.
+/// How a pair stores its ground truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Truth {
+    /// An 8-bit PNG of disparity x scale, 0 unknown.
+    Scaled(f32),
+    /// A float PFM, inf (or 0) unknown.
+    Float,
+}
+
+/// One pair of a dataset: its name, its three files, how its truth is stored and the
+/// disparities it needs.
 struct Pair {
     name: String,
     left: PathBuf,
     right: PathBuf,
-    truth: PathBuf,
+    truth_file: PathBuf,
+    truth: Truth,
+    max_disp: usize,
 }
 
-/// The pairs of a Middlebury 2003 style folder: each sub-folder with `im2.png` (left),
-/// `im6.png` (right) and `disp2.png` (left ground truth, disparity x 4, 0 unknown).
+/// The pair in folder `dir`, by the Middlebury layout its files follow.
+fn pair_in(dir: &Path) -> anyhow::Result<Option<Pair>> {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let has = |f: &str| dir.join(f).is_file();
+    let (left, right, truth_file, truth, max_disp) = if has("im2.png") {
+        ("im2.png", "im6.png", "disp2.png", Truth::Scaled(4.0), 64)
+    } else if has("view1.png") {
+        // Middlebury 2005 (third size, about 463 wide: x 3) and 2006 (half size, about 650: x 2).
+        let (w, _) = image::image_dimensions(dir.join("view1.png"))
+            .with_context(|| format!("cannot read {}", dir.join("view1.png").display()))?;
+        if w < 560 {
+            ("view1.png", "view5.png", "disp1.png", Truth::Scaled(3.0), 96)
+        } else {
+            ("view1.png", "view5.png", "disp1.png", Truth::Scaled(2.0), 128)
+        }
+    } else if has("im0.png") {
+        ("im0.png", "im1.png", "disp0.pfm", Truth::Float, 64)
+    } else {
+        return Ok(None);
+    };
+    let pair = Pair {
+        name,
+        left: dir.join(left),
+        right: dir.join(right),
+        truth_file: dir.join(truth_file),
+        truth,
+        max_disp,
+    };
+    for f in [&pair.left, &pair.right, &pair.truth_file] {
+        ensure!(f.is_file(), "{} is missing", f.display());
+    }
+    Ok(Some(pair))
+}
+
+/// The pairs of a Middlebury folder (see [`EvalStereoArgs::dataset`]), by name.
 fn pairs(dataset: &Path) -> anyhow::Result<Vec<Pair>> {
     let entries = std::fs::read_dir(dataset)
         .with_context(|| format!("cannot read the dataset folder {}", dataset.display()))?;
     let mut out = Vec::new();
     for entry in entries {
         let dir = entry?.path();
-        if !dir.is_dir() {
-            continue;
+        if dir.is_dir()
+            && let Some(pair) = pair_in(&dir)?
+        {
+            out.push(pair);
         }
-        let pair = Pair {
-            name: dir
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-            left: dir.join("im2.png"),
-            right: dir.join("im6.png"),
-            truth: dir.join("disp2.png"),
-        };
-        for f in [&pair.left, &pair.right, &pair.truth] {
-            ensure!(f.is_file(), "{} is missing", f.display());
-        }
-        out.push(pair);
     }
-    out.sort_by(|a, b| b.name.cmp(&a.name));
+    out.sort_by(|a, b| a.name.cmp(&b.name));
     if out.is_empty() {
         bail!(
-            "{} holds no pair folders (each with im2.png, im6.png, disp2.png)",
+            "{} holds no pair folders (im2.png/im6.png/disp2.png, view1.png/view5.png/disp1.png \
+             or im0.png/im1.png/disp0.pfm)",
             dataset.display()
         );
     }
     Ok(out)
+}
+
+/// The ground truth of `pair`.
+fn ground_truth(pair: &Pair) -> anyhow::Result<GroundTruth> {
+    Ok(match pair.truth {
+        Truth::Scaled(scale) => {
+            let t = read_gray(&pair.truth_file)?;
+            GroundTruth::from_scaled(t.width() as usize, t.height() as usize, t.as_raw(), scale)
+        }
+        Truth::Float => {
+            let t = FloatImage::read_pfm(&pair.truth_file)
+                .with_context(|| format!("cannot read {}", pair.truth_file.display()))?;
+            GroundTruth {
+                width: t.width as usize,
+                height: t.height as usize,
+                data: t
+                    .data
+                    .iter()
+                    .map(|&d| (d.is_finite() && d > 0.0).then_some(d))
+                    .collect(),
+            }
+        }
+    })
 }
 
 /// Runs `iolite eval-stereo`.
@@ -164,19 +225,19 @@ pub fn eval(args: &EvalStereoArgs) -> anyhow::Result<ExitCode> {
     ensure!(args.repeat > 0, "--repeat must be at least 1");
     let pairs = pairs(&args.dataset)?;
     println!(
-        "# iolite sfm matcher: census 9x7, SGM 8 paths, max_disp {}, {} threads, median of {} runs after one warm-up",
-        args.matcher.max_disp,
+        "# iolite sfm matcher: census 9x7, SGM 8 paths, {} threads, median of {} runs after one warm-up",
         rayon::current_num_threads(),
         args.repeat
     );
     println!(
-        "# bad-k = share of ground-truth pixels (gt > 0) missing or off by more than k px; Mde/s = width*height*max_disp/time/1e6"
+        "# bad-k = share of ground-truth pixels missing or off by more than k px (missing = bad); \
+         invalid = missing; wrong = valid but off by more than 2 px; Mde/s = width*height*disparities/time/1e6"
     );
     println!(
-        "{:<8} {:<14} {:>7} {:>7} {:>9} {:>8} {:>8}",
-        "pair", "matcher", "bad1%", "bad2%", "invalid%", "ms", "Mde/s"
+        "{:<10} {:<10} {:>5} {:>7} {:>7} {:>9} {:>7} {:>8} {:>8}",
+        "pair", "matcher", "disp", "bad1%", "bad2%", "invalid%", "wrong%", "ms", "Mde/s"
     );
-    let variants: Vec<(&str, bool)> = if args.matcher.fill {
+    let variants: Vec<(&str, bool)> = if args.fill {
         vec![("sfm+fill", true)]
     } else {
         vec![("sfm", false), ("sfm+fill", true)]
@@ -184,23 +245,20 @@ pub fn eval(args: &EvalStereoArgs) -> anyhow::Result<ExitCode> {
     for pair in &pairs {
         let left = read_gray(&pair.left)?;
         let right = read_gray(&pair.right)?;
-        let truth = read_gray(&pair.truth)?;
+        let gt = ground_truth(pair)?;
         ensure!(
-            left.dimensions() == right.dimensions() && left.dimensions() == truth.dimensions(),
+            left.dimensions() == right.dimensions()
+                && (left.width() as usize, left.height() as usize) == (gt.width, gt.height),
             "{}: the images and the ground truth differ in size",
             pair.name
         );
-        let gt = GroundTruth::from_scaled(
-            truth.width() as usize,
-            truth.height() as usize,
-            truth.as_raw(),
-            4.0,
-        );
+        let max_disp = args.max_disp.unwrap_or(pair.max_disp);
         let (l, r) = (gray(&left)?, gray(&right)?);
         for &(label, fill) in &variants {
             let mut matcher = Matcher::new(Params {
+                max_disp,
                 fill_holes: fill,
-                ..args.matcher.params()
+                ..Params::default()
             })?;
             matcher.compute(&l, &r)?;
             let mut times = Vec::with_capacity(args.repeat);
@@ -213,14 +271,16 @@ pub fn eval(args: &EvalStereoArgs) -> anyhow::Result<ExitCode> {
             let t = times[times.len() / 2];
             let disp = matcher.compute(&l, &r)?;
             let rates = evaluate(disp, &gt);
-            let evals = (disp.width * disp.height * args.matcher.max_disp) as f64;
+            let evals = (disp.width * disp.height * max_disp) as f64;
             println!(
-                "{:<8} {:<14} {:>7.2} {:>7.2} {:>9.2} {:>8.1} {:>8.1}",
+                "{:<10} {:<10} {:>5} {:>7.2} {:>7.2} {:>9.2} {:>7.2} {:>8.1} {:>8.1}",
                 pair.name,
                 label,
+                max_disp,
                 100.0 * rates.bad1,
                 100.0 * rates.bad2,
                 100.0 * rates.invalid,
+                100.0 * (rates.bad2 - rates.invalid),
                 t * 1e3,
                 evals / t / 1e6
             );
@@ -229,7 +289,7 @@ pub fn eval(args: &EvalStereoArgs) -> anyhow::Result<ExitCode> {
                 write_pfm(disp, &dir.join(format!("{}_{label}.pfm", pair.name)))?;
                 write_png(
                     disp,
-                    args.matcher.max_disp,
+                    max_disp,
                     &dir.join(format!("{}_{label}.png", pair.name)),
                 )?;
             }
