@@ -28,7 +28,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context as _, bail};
+use anyhow::{Context as _, bail, ensure};
 use iolite_ports::{Bottle, Context, Domain, ModuleName, PortName, RpcClient, Value};
 use iolite_recording::{Recording, Source};
 use serde::Serialize;
@@ -47,6 +47,9 @@ const MANAGER: &str = "/iolStateMachineHandler/human:rpc";
 
 /// sfm's RPC port in the application.
 const SFM_RPC: &str = "/SFM/rpc";
+
+/// data-player's RPC port in the application.
+const PLAYER_RPC: &str = "/yarpdataplayer/rpc:i";
 /// How long each module may take to start.
 const START_TIMEOUT: Duration = Duration::from_secs(30);
 /// How long the pipeline may take to deliver its first complete frame.
@@ -216,6 +219,8 @@ fn replay_settings(recording: &Path, args: &DemoArgs) -> anyhow::Result<Replay> 
         settings.extend([format!("--{}", source.word()), found.port.clone()]);
     }
     settings.extend(["--time_column".to_owned(), args.time_column.to_string()]);
+    // The demo sends the first frame itself (hold_first_frame).
+    settings.extend(["--autoplay".to_owned(), "false".to_owned()]);
     Ok(Replay {
         player: settings,
         left_port: sources
@@ -364,7 +369,7 @@ fn run_demo(
             (application, error)
         })
     };
-    let results = teach_and_grasp(&ctx, names);
+    let results = hold_first_frame(&ctx).and_then(|()| teach_and_grasp(&ctx, names));
     let frames = sfm_frames(&ctx);
     stop.store(true, Ordering::Relaxed);
     let (application, watch_error) = watcher
@@ -379,6 +384,19 @@ fn run_demo(
         bail!("watching the modules: {e}");
     }
     Ok((results?, frames))
+}
+
+/// Sends the recording's first frame, and only it (the player starts paused), so that the
+/// names are taught on the image their pixels were picked in and every object is grasped on
+/// the same frame: the same results every run, whatever the machine's speed.
+fn hold_first_frame(ctx: &Context) -> anyhow::Result<()> {
+    let client = RpcClient::open(ctx.node(), PortName::new(PLAYER_RPC)?)?;
+    let reply = client.call(&Bottle::parse("step")?, Duration::from_secs(10))?;
+    ensure!(
+        reply.to_string().contains("ok"),
+        "data-player answered {reply} to step"
+    );
+    Ok(())
 }
 
 /// The stereo frames sfm has matched (its `stats`), `None` when it does not answer.

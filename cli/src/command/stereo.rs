@@ -149,11 +149,14 @@ fn pair_in(dir: &Path) -> anyhow::Result<Option<Pair>> {
         // Middlebury 2005 (third size, about 463 wide: x 3) and 2006 (half size, about 650: x 2).
         let (w, _) = image::image_dimensions(dir.join("view1.png"))
             .with_context(|| format!("cannot read {}", dir.join("view1.png").display()))?;
-        if w < 560 {
-            ("view1.png", "view5.png", "disp1.png", Truth::Scaled(3.0), 96)
-        } else {
-            ("view1.png", "view5.png", "disp1.png", Truth::Scaled(2.0), 128)
-        }
+        let (scale, max_disp) = if w < 560 { (3.0, 96) } else { (2.0, 128) };
+        (
+            "view1.png",
+            "view5.png",
+            "disp1.png",
+            Truth::Scaled(scale),
+            max_disp,
+        )
     } else if has("im0.png") {
         ("im0.png", "im1.png", "disp0.pfm", Truth::Float, 64)
     } else {
