@@ -7,7 +7,7 @@ use std::time::Duration;
 use iolite_ports::{Bottle, Value};
 use iolite_robots::{Part, Version, icub_chain};
 
-use crate::util::{Proc, bin, domain, rpc, wait_for_port};
+use crate::util::{Proc, bin, domain, reply_group as group, rpc, wait_for_port};
 
 const WATCHDOG: Duration = Duration::from_secs(20);
 
@@ -19,20 +19,6 @@ fn palm(q_deg: &[f64; 10]) -> [f64; 7] {
     let (axis, angle) = p.rotation.axis_angle().unwrap();
     let t = p.translation.vector;
     [t.x, t.y, t.z, axis.x, axis.y, axis.z, angle]
-}
-
-fn group(reply: &Bottle, key: &str) -> Vec<f64> {
-    let g = reply
-        .iter()
-        .filter_map(Value::as_list)
-        .find(|g| g.get(0).is_some_and(|w| w.is_word(key)))
-        .unwrap_or_else(|| panic!("no ({key} ...) in {reply}"));
-    g.get(1)
-        .and_then(Value::as_list)
-        .unwrap()
-        .iter()
-        .map(|v| v.as_float().unwrap())
-        .collect()
 }
 
 fn words(v: &[f64]) -> String {

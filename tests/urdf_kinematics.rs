@@ -16,7 +16,9 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde_json::{Value, json};
 
-use crate::util::{Proc, bin, domain, output_within, python, repo, rpc, wait_for_port};
+use crate::util::{
+    Proc, bin, domain, output_within, python, reply_group, repo, rpc, wait_for_port,
+};
 
 /// icub-models robots of the two generations iCub labs run (2.5, 2.7 and real robots).
 const ROBOTS: [&str; 5] = [
@@ -273,20 +275,7 @@ fn every_module_with_a_kinematic_model_takes_the_robots_urdf() {
     );
     let b = iolite_ports::Bottle::parse(&reply).unwrap();
     assert!(b.get(0).unwrap().is_word("ack"), "{reply}");
-    let group = |key: &str| -> Vec<f64> {
-        let g = b
-            .iter()
-            .filter_map(iolite_ports::Value::as_list)
-            .find(|g| g.get(0).is_some_and(|w| w.is_word(key)))
-            .unwrap_or_else(|| panic!("no ({key} ...) in {reply}"));
-        g.get(1)
-            .and_then(iolite_ports::Value::as_list)
-            .unwrap()
-            .iter()
-            .map(|v| v.as_float().unwrap())
-            .collect()
-    };
-    let (x, q_deg) = (group("x"), group("q"));
+    let (x, q_deg) = (reply_group(&b, "x"), reply_group(&b, "q"));
     let chain = Kinematics::new("v2".parse().unwrap(), Some(file))
         .unwrap()
         .arm(Part::RightArm)

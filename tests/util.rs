@@ -340,3 +340,18 @@ pub fn files_under(dir: &Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
     out.sort();
     out
 }
+
+/// The numbers of the `(key (n ...))` group of an RPC reply (iKin's wire form).
+pub fn reply_group(reply: &iolite_ports::Bottle, key: &str) -> Vec<f64> {
+    let g = reply
+        .iter()
+        .filter_map(iolite_ports::Value::as_list)
+        .find(|g| g.get(0).is_some_and(|w| w.is_word(key)))
+        .unwrap_or_else(|| panic!("no ({key} ...) in {reply}"));
+    g.get(1)
+        .and_then(iolite_ports::Value::as_list)
+        .unwrap()
+        .iter()
+        .map(|v| v.as_float().unwrap())
+        .collect()
+}

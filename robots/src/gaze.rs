@@ -4,6 +4,7 @@
 use thiserror::Error;
 
 use crate::chain::Chain;
+use crate::dh::DhTable;
 use crate::math::{Point3, Pose, Vector3};
 use crate::model::{ModelError, Part, Version, eye_joints, icub_table};
 
@@ -77,31 +78,32 @@ pub struct GazeSolution {
     pub ok: bool,
 }
 
+/// iKin's eye tables of `version`: left, right, and iCubHeadCenter (the right eye with no
+/// lateral offset, row 6 d = 0, and no end-effector transform; with tilt and pan at 0 its z
+/// axis is the straight gaze line from between the eyes).
+///
+/// # Errors
+/// [`ModelError`] if a shipped table is broken.
+pub fn eye_tables(version: Version) -> Result<[DhTable; 3], ModelError> {
+    let mut center = icub_table(Part::RightEye, version)?;
+    center.links[6].d = 0.0;
+    center.hn = None;
+    Ok([
+        icub_table(Part::LeftEye, version)?,
+        icub_table(Part::RightEye, version)?,
+        center,
+    ])
+}
+
 impl Head {
     /// The head of iCub `version`.
     ///
     /// # Errors
     /// [`GazeError::Model`] if a shipped table is broken.
     pub fn icub(version: Version) -> Result<Self, GazeError> {
-        let left = icub_table(Part::LeftEye, version)?
-            .to_chain()
-            .map_err(ModelError::from)?;
-        let right = icub_table(Part::RightEye, version)?
-            .to_chain()
-            .map_err(ModelError::from)?;
-        // iCubHeadCenter: the right eye with no lateral offset (row 6 d = 0); tilt and pan
-        // stay at 0, so its z axis is the straight gaze line from between the eyes.
-        let mut table = icub_table(Part::RightEye, version)?;
-        table.links[6].d = 0.0;
-        table.hn = None;
-        let center = table.to_chain().map_err(ModelError::from)?;
-        Ok(Self {
-            version,
-            left,
-            right,
-            center,
-            limits: GazeLimits::default(),
-        })
+        let [left, right, center] =
+            eye_tables(version)?.map(|t| t.to_chain().map_err(ModelError::from));
+        Ok(Self::from_chains(version, left?, right?, center?))
     }
 
     /// A head from its chains (8 joints each: torso 3, neck 3, tilt, pan), e.g. a URDF's neck

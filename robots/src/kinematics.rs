@@ -10,9 +10,9 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 use crate::chain::{Chain, ChainError, Joint};
-use crate::gaze::{GazeError, Head};
+use crate::gaze::{GazeError, Head, eye_tables};
 use crate::math::Pose;
-use crate::model::{ModelError, Part, Version, icub_chain, icub_table};
+use crate::model::{ModelError, Part, Version, icub_chain};
 use crate::urdf::{ROOT_LINK, UrdfError, chain_from_urdf_file, tip_link};
 
 /// The link of an iCub URDF the eyes are mounted on (after the neck's three joints).
@@ -142,21 +142,9 @@ impl Kinematics {
             return Ok(Head::icub(self.version)?);
         };
         let neck = icub_urdf_chain(path, HEAD_LINK)?;
-        let eye = |part: Part, centre: bool| -> Result<Chain, KinematicsError> {
-            let mut table = icub_table(part, self.version)?;
-            if centre {
-                // iCubHeadCenter, as in Head::icub.
-                table.links[6].d = 0.0;
-                table.hn = None;
-            }
-            Ok(mount_eye(&neck, &table.to_chain()?)?)
-        };
-        let mut head = Head::from_chains(
-            self.version,
-            eye(Part::LeftEye, false)?,
-            eye(Part::RightEye, false)?,
-            eye(Part::RightEye, true)?,
-        );
+        let [left, right, center] =
+            eye_tables(self.version)?.map(|t| t.to_chain().and_then(|c| mount_eye(&neck, &c)));
+        let mut head = Head::from_chains(self.version, left?, right?, center?);
         // The neck's limits are the URDF's (joints 4 to 6 of the chain to the head).
         let range = |i: usize| {
             let j = &neck.joints()[i];

@@ -169,6 +169,26 @@ fn match_corners(
         let norm = p.iter().map(|x| x * x).sum::<f64>().sqrt();
         (norm > 1e-6).then(|| p.into_iter().map(|x| x / norm).collect())
     };
+    // The correlation of a zero-mean, unit-norm reference with the patch at (u, v), in one
+    // pass: with the reference's mean 0, only the patch's norm about its own mean is needed.
+    let ncc = |reference: &[f64], img: &[u8], u: i64, v: i64| -> Option<f64> {
+        let (w, h) = (w as i64, h as i64);
+        if u < PATCH || v < PATCH || u + PATCH >= w || v + PATCH >= h {
+            return None;
+        }
+        let (mut dot, mut sum, mut squares, mut k) = (0.0, 0.0, 0.0, 0);
+        for dv in -PATCH..=PATCH {
+            for du in -PATCH..=PATCH {
+                let q = at(img, u + du, v + dv);
+                dot += reference[k] * q;
+                sum += q;
+                squares += q * q;
+                k += 1;
+            }
+        }
+        let norm = (squares - sum * sum / k as f64).max(0.0).sqrt();
+        (norm > 1e-6).then(|| dot / norm)
+    };
     let mut out = Vec::new();
     for c in best.values() {
         let (u, v) = (i64::from(c.x), i64::from(c.y));
@@ -181,9 +201,8 @@ fn match_corners(
         let mut score = vec![f64::NAN; (rows * cols) as usize];
         for (ri, vr) in (v - BAND..=v + BAND).enumerate() {
             for (ci, ur) in (u - max_disp as i64..=u).enumerate() {
-                if let Some(q) = patch(right, ur, vr) {
-                    score[ri * cols as usize + ci] =
-                        reference.iter().zip(&q).map(|(a, b)| a * b).sum();
+                if let Some(r) = ncc(&reference, right, ur, vr) {
+                    score[ri * cols as usize + ci] = r;
                 }
             }
         }

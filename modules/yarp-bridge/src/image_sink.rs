@@ -6,7 +6,7 @@ use iolite_ports::{Context, Envelope, Image, Publisher};
 use iolite_yarp::{PackedImage, PixelBlock, PixelSink, YarpError};
 
 use crate::convert;
-use crate::links::{LinkEnv, LinkHandle, context};
+use crate::links::{LinkEnv, LinkHandle, context, image_publisher};
 
 /// Where the sink stands with its iolite writer.
 enum Writer {
@@ -45,12 +45,7 @@ impl SharedMemorySink {
 
     fn open(&mut self, len: usize) -> Result<(Context, Publisher<Image>), String> {
         let ctx = context(&self.env, "import")?;
-        let publisher = ctx
-            .publisher::<Image>(&self.port)
-            .map_err(|e| e.to_string())?
-            .initial_len(len)
-            .create()
-            .map_err(|e| e.to_string())?;
+        let publisher = image_publisher(&ctx, &self.port, len)?;
         Ok((ctx, publisher))
     }
 }

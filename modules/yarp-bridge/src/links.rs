@@ -180,6 +180,19 @@ pub fn context(env: &LinkEnv, label: &str) -> Result<Context, String> {
     Context::new(name, env.domain.clone()).map_err(|e| e.to_string())
 }
 
+/// The iolite writer of the image port `name`, sized for images of `len` bytes.
+///
+/// # Errors
+/// Why the port cannot be opened.
+pub fn image_publisher(ctx: &Context, name: &str, len: usize) -> Result<Publisher<Image>, String> {
+    let e = |e: iolite_ports::PortError| e.to_string();
+    ctx.publisher::<Image>(name)
+        .map_err(e)?
+        .initial_len(len)
+        .create()
+        .map_err(e)
+}
+
 /// An iolite writer of whichever kind the first message had.
 enum Republisher {
     Image(Publisher<Image>),
@@ -196,13 +209,7 @@ impl Republisher {
                     Content::Image(i) => i.pixels.len(),
                     Content::Bottle(_) => 1,
                 };
-                Self::Image(
-                    ctx.publisher::<Image>(name)
-                        .map_err(e)?
-                        .initial_len(len)
-                        .create()
-                        .map_err(e)?,
-                )
+                Self::Image(image_publisher(ctx, name, len)?)
             }
             MessageKind::Joints => Self::Joints(ctx.open_publisher::<Joints>(name).map_err(e)?),
             _ => Self::Text(ctx.open_publisher::<BottleText>(name).map_err(e)?),
