@@ -11,6 +11,7 @@ mod yarp_network;
 mod cartesian_solver;
 mod demo;
 mod gaze_ctrl;
+mod graspa_benchmark;
 mod memory;
 mod ports_publish_subscribe;
 mod python_mask_publisher;

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
-use crate::util::bin;
+use crate::util::{bin, last_json, text};
 
 /// A file of GRASPA's data (`../shared/data/graspa` beside the workspace); panics, naming
 /// the path, when it is missing.
@@ -41,21 +41,6 @@ fn reachability(args: &[&str], dir: &std::path::Path) -> Output {
         .current_dir(dir)
         .output()
         .expect("iolite runs")
-}
-
-fn text(o: &Output) -> (String, String) {
-    (
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
-
-/// The JSON object of the last line of stdout.
-fn last_json(o: &Output) -> serde_json::Value {
-    let (out, err) = text(o);
-    assert!(o.status.success(), "failed: {err}\n{out}");
-    let line = out.lines().last().expect("some output");
-    serde_json::from_str(line).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {line}"))
 }
 
 fn s0s(v: &serde_json::Value) -> Vec<Option<f64>> {

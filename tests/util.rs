@@ -355,3 +355,20 @@ pub fn reply_group(reply: &iolite_ports::Bottle, key: &str) -> Vec<f64> {
         .map(|v| v.as_float().unwrap())
         .collect()
 }
+
+/// The stdout and stderr of a finished command, as text.
+pub fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// The JSON object on the last line of stdout of a command that succeeded; panics with
+/// its output otherwise.
+pub fn last_json(o: &Output) -> serde_json::Value {
+    let (out, err) = text(o);
+    assert!(o.status.success(), "failed: {err}\n{out}");
+    let line = out.lines().last().expect("some output");
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {line}"))
+}

@@ -50,6 +50,118 @@ pub enum Command {
     /// in front of iCub, optionally beside the real robot's reached poses, and a PNG top view.
     #[command(long_about = REACHABILITY_ABOUT)]
     Reachability(ReachabilityArgs),
+    /// The GRASPA 1.0 benchmark: score a robot's results, or run it virtually on iolite.
+    #[command(subcommand)]
+    Graspa(GraspaCommand),
+}
+
+/// `iolite graspa ...`
+#[derive(Debug, Subcommand)]
+pub enum GraspaCommand {
+    /// Score a robot's GRASPA results (GRASPA-test folder layout): S0 and S1 per region,
+    /// S0-S6 and S_k per object, S_L per layout, as a Markdown table (thesis table 4.4's
+    /// form), optionally CSV and a JSON line.
+    Score(GraspaScoreArgs),
+    /// The virtual GRASPA run: render a layout, plan grasps with iolite's pipeline, score
+    /// S0 (IK on the pose sets), S2 (object size against the hand) and S3 (computed).
+    Virtual(GraspaVirtualArgs),
+}
+
+/// `iolite graspa virtual`
+#[derive(Debug, Args)]
+pub struct GraspaVirtualArgs {
+    /// The GRASPA layout: 0, 1 or 2.
+    #[arg(long)]
+    pub layout: u32,
+    /// Render the whole layout at once (clutter) instead of one object at a time.
+    #[arg(long)]
+    pub clutter: bool,
+    /// A new folder for the recordings, the table and the picture.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// T: grasps planned per object.
+    #[arg(long, default_value_t = 5)]
+    pub grasps: usize,
+    /// The segmentation of the cardinal-points planner.
+    #[arg(long, value_enum, default_value = "mask")]
+    pub labels: PlanGraspLabels,
+    /// Another planner: a program answering GRASPA planner requests in JSON lines on its
+    /// standard output (see iolite-graspa's planner module); its arguments follow `--`.
+    #[arg(long, value_name = "PROGRAM")]
+    pub planner_command: Option<String>,
+    /// Arguments of --planner-command.
+    #[arg(last = true)]
+    pub planner_args: Vec<String>,
+    /// The hand closed on the object for S3: `icub`, `parallel-jaw` or a hand RON file.
+    #[arg(long, default_value = "icub")]
+    pub hand: String,
+    /// Perturbed poses per grasp for S3 (GRASPA: 10).
+    #[arg(long, default_value_t = 10)]
+    pub perturbations: usize,
+    /// The contact model of S3: `point` (point contact with friction, Simox's and so
+    /// GRASPA's own) or `soft` (soft finger: friction cone and torsional friction).
+    #[arg(long, value_enum, default_value = "point")]
+    pub contact: ContactKind,
+    /// iCub's kinematics version (v1, v2, v2.5, v2.6, v2.7, v3).
+    #[arg(long, default_value = "v2")]
+    pub robot_version: String,
+    /// Print one JSON line last.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The contact model of computed grasp quality.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ContactKind {
+    /// Soft finger: the friction cone plus torsional friction about the normal.
+    Soft,
+    /// Point contact with friction (Simox's, GRASPA's reference tool).
+    Point,
+}
+
+/// `iolite graspa score`
+#[derive(Debug, Args)]
+pub struct GraspaScoreArgs {
+    /// The results folder: reaching_test/, camera_calibration/, grasps_data/layout_N/ (e.g.
+    /// GRASPA-test's experiment_data/right_arm).
+    #[arg(long, value_name = "DIR")]
+    pub data: PathBuf,
+    /// Reached-pose thresholds of the reachability test: position (m) and orientation
+    /// (sin of the angle, or radians with --ori-metric angle).
+    #[arg(long, num_args = 2, value_names = ["POS", "ORI"], default_values_t = [0.02, 0.5])]
+    pub reach_tol: Vec<f64>,
+    /// Reached-pose thresholds of the camera-calibration test.
+    #[arg(long, num_args = 2, value_names = ["POS", "ORI"], default_values_t = [0.045, 0.8])]
+    pub calib_tol: Vec<f64>,
+    /// Orientation error: `sin` (GRASPA's sin of the rotation angle) or `angle` (radians).
+    #[arg(long, default_value = "sin")]
+    pub ori_metric: String,
+    /// The S0 and S1 an object's region needs for the object to count in S_L.
+    #[arg(long, default_value_t = 0.5)]
+    pub region_threshold: f64,
+    /// `at-least` (S0, S1 >= threshold: GRASPA's script and thesis table 4.4) or `above`
+    /// (> threshold: the thesis' protocol text). S_L by the other rule is printed beside.
+    #[arg(long, default_value = "at-least")]
+    pub count_rule: String,
+    /// The experiment was run in clutter: S6 (obstacle avoidance) enters S_k.
+    #[arg(long)]
+    pub clutter: bool,
+    /// Compare with thesis table 4.4 (the real iCub's published scores), cell by cell.
+    #[arg(long)]
+    pub thesis: bool,
+    /// Also write the table as CSV to FILE (never overwritten without --force).
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Overwrite the CSV file if it exists.
+    #[arg(long)]
+    pub force: bool,
+    /// Print one JSON line last: layouts, objects and their scores.
+    #[arg(long)]
+    pub json: bool,
+    /// Reject a malformed XML file instead of keeping the objects that parse on their own
+    /// (GRASPA's own reached_poses3.xml is truncated).
+    #[arg(long)]
+    pub strict: bool,
 }
 
 /// The long help of `iolite reachability`.
@@ -401,6 +513,24 @@ pub enum BenchCommand {
     /// Image latency through yarp-bridge (a YARP port republished as an iolite port) against
     /// YARP to YARP, with a real YARP install and its own name server.
     Yarp(BenchYarpArgs),
+    /// GRASPA: scoring a whole experiment folder, and computed grasp quality S3 with
+    /// perturbations per grasp, for both hand models and contact models.
+    Graspa(BenchGraspaArgs),
+}
+
+/// `iolite bench graspa`
+#[derive(Debug, Args)]
+pub struct BenchGraspaArgs {
+    /// The experiment folder scored (default: iCub's, in the shared data beside the
+    /// checkout).
+    #[arg(long, value_name = "DIR")]
+    pub data: Option<PathBuf>,
+    /// Times the folder is read and scored.
+    #[arg(long, default_value_t = 20)]
+    pub runs: usize,
+    /// Perturbed poses per grasp (GRASPA: 10).
+    #[arg(long, default_value_t = 10)]
+    pub perturbations: usize,
 }
 
 /// `iolite bench grasp`

@@ -157,7 +157,7 @@ pub enum FitError {
         iterations: usize,
     },
     /// The best fit is too far from the points.
-    #[error("fit residual {residual} m over the limit {limit} m")]
+    #[error("fit residual {residual:.4} m over the limit {limit} m")]
     ResidualTooLarge {
         /// RMS radial distance (m).
         residual: f64,

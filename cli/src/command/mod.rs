@@ -1,6 +1,7 @@
 //! One file per verb; [`run`] dispatches.
 
 pub mod bench_grasp;
+mod bench_graspa;
 pub mod bench_ik;
 pub mod bench_ports;
 pub mod bench_superquadric;
@@ -8,6 +9,8 @@ pub mod bench_yarp;
 pub mod demo;
 mod eval_seg;
 mod fit_superquadric;
+mod graspa_score;
+mod graspa_virtual;
 mod ik;
 mod plan_grasp;
 mod port;
@@ -22,7 +25,7 @@ mod stereo;
 
 use std::process::ExitCode;
 
-use crate::cli::{BenchCommand, Cli, Command};
+use crate::cli::{BenchCommand, Cli, Command, GraspaCommand};
 
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -39,10 +42,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::FitSuperquadric(args) => fit_superquadric::run(&args),
         Command::PlanGrasp(args) => plan_grasp::run(&args),
         Command::Reachability(args) => reachability::run(&args),
+        Command::Graspa(GraspaCommand::Score(args)) => graspa_score::run(&args),
+        Command::Graspa(GraspaCommand::Virtual(args)) => graspa_virtual::run(&args),
         Command::Bench(BenchCommand::Ports(args)) => bench_ports::run(domain, &args),
         Command::Bench(BenchCommand::Ik(args)) => bench_ik::run(&args),
         Command::Bench(BenchCommand::Superquadric(args)) => bench_superquadric::run(&args),
         Command::Bench(BenchCommand::Grasp(args)) => bench_grasp::run(&args),
         Command::Bench(BenchCommand::Yarp(args)) => bench_yarp::run(&args),
+        Command::Bench(BenchCommand::Graspa(args)) => bench_graspa::run(&args),
     }
 }

@@ -50,18 +50,23 @@ struct TruthObject {
 
 /// One object's result, as printed and in the JSON.
 #[derive(Debug, Serialize)]
-struct ObjectResult {
-    id: u8,
-    name: String,
-    points: usize,
-    superquadric: Option<SuperquadricJson>,
-    grasp: Option<GraspJson>,
+pub struct ObjectResult {
+    /// The blob id.
+    pub id: u8,
+    /// The ground-truth object it covers most, or `blobN`.
+    pub name: String,
+    /// Its cloud points.
+    pub points: usize,
+    /// Its superquadric.
+    pub superquadric: Option<SuperquadricJson>,
+    /// Its best grasp.
+    pub grasp: Option<GraspJson>,
     /// Why there is no superquadric or no grasp.
-    reason: Option<String>,
+    pub reason: Option<String>,
 }
 
 #[derive(Debug, Serialize)]
-struct SuperquadricJson {
+pub struct SuperquadricJson {
     center: [f64; 3],
     yaw_deg: f64,
     size: [f64; 3],
@@ -71,7 +76,7 @@ struct SuperquadricJson {
 }
 
 #[derive(Debug, Serialize)]
-struct GraspJson {
+pub struct GraspJson {
     hand: Hand,
     approach: String,
     pose: [f64; 7],
@@ -119,14 +124,41 @@ fn blob_name(
         .map_or(fallback, |o| o.name.clone())
 }
 
-/// Runs the command.
-pub fn run(args: &PlanGraspArgs) -> anyhow::Result<ExitCode> {
-    if let Some(out) = &args.out
-        && out.exists()
-        && std::fs::read_dir(out)?.next().is_some()
-    {
-        bail!("{} is not empty: choose a new folder", out.display());
-    }
+/// One frame through sfm, segmentation, find-superquadric and cardinal-points-grasp.
+pub struct FramePlan {
+    /// The left image's pixels (rgb8, `width` x `height`).
+    pub pixels: Vec<u8>,
+    /// The left image's width.
+    pub width: u32,
+    /// The left image's height.
+    pub height: u32,
+    /// The frame's sequence number.
+    pub seq: u64,
+    /// The root-frame cloud.
+    pub cloud: Vec<PointXyzRgb>,
+    /// The left camera.
+    pub view: CameraView,
+    /// sfm's time, milliseconds.
+    pub sfm_ms: f64,
+    /// The segmentation.
+    pub labels: LabelImage,
+    /// Per blob: its result, its cloud points, its superquadric and its grasp plan.
+    pub results: Vec<ObjectResult>,
+    /// The indices in `cloud` of each blob's points.
+    pub object_points: Vec<Vec<usize>>,
+    /// Each blob's superquadric.
+    pub fitted: Vec<Option<Superquadric>>,
+    /// Each blob's grasp plan.
+    pub plans: Vec<Option<GraspPlan>>,
+    /// The table height under (x, y), NaN where the plane is too steep.
+    pub table: iolite_segmentation::Plane,
+}
+
+/// Runs frame `args.frame` of `args.recording` through the pipeline (see the module doc).
+///
+/// # Errors
+/// An unreadable recording or config, a frame sfm does not match, no table in the cloud.
+pub fn plan_frame(args: &PlanGraspArgs) -> anyhow::Result<FramePlan> {
     let find_settings: FindSettings = match &args.find_config {
         Some(p) => read_ron(p)?,
         None => FindSettings::default(),
@@ -158,6 +190,7 @@ pub fn run(args: &PlanGraspArgs) -> anyhow::Result<ExitCode> {
     let view = sfm.left_view();
     let sfm_ms = start.elapsed().as_secs_f64() * 1e3;
     let image = RgbImage::new(left.width, left.height, &payload[..left.byte_len()])?;
+    let seq = header.envelope.seq;
     let truth_path = args
         .recording
         .join("ground_truth")
@@ -298,6 +331,49 @@ pub fn run(args: &PlanGraspArgs) -> anyhow::Result<ExitCode> {
         plans.push(Some(p));
     }
 
+    let pixels = payload[..left.byte_len()].to_vec();
+    Ok(FramePlan {
+        pixels,
+        width: left.width,
+        height: left.height,
+        seq,
+        cloud,
+        view,
+        sfm_ms,
+        labels,
+        results,
+        object_points,
+        fitted,
+        plans,
+        table,
+    })
+}
+
+/// Runs the command.
+pub fn run(args: &PlanGraspArgs) -> anyhow::Result<ExitCode> {
+    if let Some(out) = &args.out
+        && out.exists()
+        && std::fs::read_dir(out)?.next().is_some()
+    {
+        bail!("{} is not empty: choose a new folder", out.display());
+    }
+    let FramePlan {
+        pixels,
+        width,
+        height,
+        seq,
+        cloud,
+        view,
+        sfm_ms,
+        labels,
+        results,
+        object_points,
+        fitted,
+        plans,
+        table,
+    } = plan_frame(args)?;
+    let image = RgbImage::new(width, height, &pixels)?;
+    let table_z_at = |x: f64, y: f64| table.z_at(x, y).unwrap_or(f64::NAN);
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out)?;
         write_picture(
@@ -331,7 +407,7 @@ pub fn run(args: &PlanGraspArgs) -> anyhow::Result<ExitCode> {
         println!(
             "frame {} (seq {}): {} points, sfm {sfm_ms:.1} ms; table z {:.3} m under the image centre",
             args.frame,
-            header.envelope.seq,
+            seq,
             cloud.len(),
             table_z_at(-0.4, 0.0)
         );

@@ -34,7 +34,7 @@ use iolite_sim::{
     render_frames,
 };
 
-use crate::command::reachability::{Board, DEFAULT_BOARD, read_scene};
+use iolite_graspa::board::{Board, DEFAULT_BOARD};
 
 use crate::cli::SimArgs;
 
@@ -108,7 +108,7 @@ fn scenes_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/scenes")
 }
 
-/// The scene of GRASPA layout `n` (`scripts/scenes/graspa/layout_N.xml`): the board (60 x 42
+/// The scene of GRASPA layout `n` (built into iolite-graspa): the board (60 x 42
 /// cm, the region GRASPA scores) is placed at `iolite reachability`'s default board pose, so
 /// board x runs to the robot's right and board y away from it, 0.15 m below the root; each
 /// object is the YCB mesh of its name (`YcbMustardBottle` -> `objects/mustard_bottle/`) at its
@@ -116,13 +116,9 @@ fn scenes_dir() -> PathBuf {
 /// bounding box). The foam brick, whose mesh GRASPA does not ship, is a 5 x 7.5 x 5 cm
 /// rounded box. The eyes fixate the board centre. Returns the scene and a path inside the
 /// scenes folder (mesh paths are relative to it).
-fn graspa_scene(n: u32) -> anyhow::Result<(Scene, PathBuf)> {
+pub(super) fn graspa_scene(n: u32) -> anyhow::Result<(Scene, PathBuf)> {
     let dir = scenes_dir();
-    let file = dir.join("graspa").join(format!("layout_{n}.xml"));
-    if n > 2 {
-        bail!("GRASPA has layouts 0, 1 and 2, not {n}");
-    }
-    let layout = read_scene(&file, false)?;
+    let layout = iolite_graspa::benchmark::layout(n)?;
     let board = Board::new(DEFAULT_BOARD);
     let centre = board.point_to_root(&nalgebra::Vector3::new(-256.5, 180.5, 0.0));
     let textures = [
@@ -184,7 +180,7 @@ fn graspa_scene(n: u32) -> anyhow::Result<(Scene, PathBuf)> {
         });
     }
     if objects.is_empty() {
-        bail!("{} holds no Ycb object", file.display());
+        bail!("GRASPA layout {n} holds no Ycb object");
     }
     let mut scene = Scene::default();
     scene.table.z = board.origin.z;
@@ -197,7 +193,7 @@ fn graspa_scene(n: u32) -> anyhow::Result<(Scene, PathBuf)> {
 }
 
 /// `MustardBottle` -> `mustard_bottle`.
-fn snake_case(camel: &str) -> String {
+pub(super) fn snake_case(camel: &str) -> String {
     let mut out = String::new();
     for (i, c) in camel.chars().enumerate() {
         if c.is_ascii_uppercase() && i > 0 {
@@ -226,7 +222,11 @@ fn numbers(values: &[f64]) -> String {
 }
 
 /// Writes the recording parts and the ground truth.
-fn write_recording(world: &World, frames: &[StereoFrame], out: &Path) -> anyhow::Result<()> {
+pub(super) fn write_recording(
+    world: &World,
+    frames: &[StereoFrame],
+    out: &Path,
+) -> anyhow::Result<()> {
     // Connected one frame before the first image: the same scene always gives the same files.
     let rec = RecordingWriter::create_with_clock(out, Clock::Synthetic(T0 - 1.0 / FPS))?;
     let ppm = PartKind::Image {
