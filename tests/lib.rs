@@ -12,6 +12,7 @@ mod cartesian_solver;
 mod demo;
 mod gaze_ctrl;
 mod graspa_benchmark;
+mod mcap_export;
 mod memory;
 mod ports_publish_subscribe;
 mod python_mask_publisher;

@@ -53,6 +53,10 @@ pub enum Command {
     /// The GRASPA 1.0 benchmark: score a robot's results, or run it virtually on iolite.
     #[command(subcommand)]
     Graspa(GraspaCommand),
+    /// A recording, or a demo's output folder, as one MCAP file (Foxglove's protobuf
+    /// schemas: images, joint states, clouds, superquadrics, grasp frames) for Foxglove and
+    /// Rerun.
+    ExportMcap(ExportMcapArgs),
 }
 
 /// `iolite graspa ...`
@@ -117,6 +121,16 @@ pub enum ContactKind {
     Soft,
     /// Point contact with friction (Simox's, GRASPA's reference tool).
     Point,
+}
+
+/// `iolite export-mcap`
+#[derive(Debug, Args)]
+pub struct ExportMcapArgs {
+    /// A recording (yarpdataplayer folder) or the output folder of `iolite demo`.
+    pub dir: PathBuf,
+    /// The MCAP file to write (it must not exist).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
 }
 
 /// `iolite graspa score`

@@ -16,7 +16,8 @@
 //! 3. it asks `grasp <name>` for every object and prints a table (hand, pose, IK error, time
 //!    per stage); iol-manager leaves `grasp-<name>.png` (labels, superquadric, candidates and
 //!    the chosen hand frame over the left image) and `object-<name>.ply` in `OUT`, memory its
-//!    database in `OUT/memory.ron`;
+//!    database in `OUT/memory.ron`; the demo writes `OUT/results.json` (the recording and
+//!    every object's result);
 //! 4. it stops every module.
 //!
 //! `--json` ends the output with one JSON line: `objects`, a list of `{name, ok, hand, pose,
@@ -31,7 +32,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, bail, ensure};
 use iolite_ports::{Bottle, Context, Domain, ModuleName, PortName, RpcClient, Value};
 use iolite_recording::{Recording, Source};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::cli::{DemoArgs, SegmentationMethod};
 use crate::command::run_app::{App, Application};
@@ -58,7 +59,7 @@ const FIRST_FRAME_TIMEOUT: Duration = Duration::from_secs(30);
 const GRASP_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// One object's result.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, Deserialize)]
 pub struct ObjectResult {
     /// Its name.
     pub name: String,
@@ -85,6 +86,19 @@ pub struct ObjectResult {
     /// Why there is no grasp.
     pub reason: Option<String>,
 }
+
+/// What the demo leaves in `OUT/results.json`: the recording it ran on and each object's
+/// result (`iolite export-mcap OUT` reads it).
+#[derive(Debug, Serialize, Deserialize)]
+pub struct DemoResults {
+    /// The recording (absolute path).
+    pub recording: PathBuf,
+    /// One result per object.
+    pub objects: Vec<ObjectResult>,
+}
+
+/// The demo's results file in its output folder.
+pub const RESULTS_FILE: &str = "results.json";
 
 /// Runs `iolite demo`.
 pub fn run(domain: Option<&str>, args: &DemoArgs) -> anyhow::Result<ExitCode> {
@@ -128,6 +142,14 @@ pub fn run(domain: Option<&str>, args: &DemoArgs) -> anyhow::Result<ExitCode> {
         unsafe { domain.release() };
     }
     let (results, frames) = result?;
+    let saved = DemoResults {
+        recording: std::path::absolute(&recording).unwrap_or(recording),
+        objects: results,
+    };
+    let path = out.join(RESULTS_FILE);
+    std::fs::write(&path, serde_json::to_string_pretty(&saved)?)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    let results = saved.objects;
     print_results(&results, frames, args.json)?;
     eprintln!("demo: wrote {}", out.display());
     Ok(if results.iter().all(|r| r.ok) {

@@ -8,6 +8,7 @@ pub mod bench_superquadric;
 pub mod bench_yarp;
 pub mod demo;
 mod eval_seg;
+mod export_mcap;
 mod fit_superquadric;
 mod graspa_score;
 mod graspa_virtual;
@@ -43,6 +44,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::PlanGrasp(args) => plan_grasp::run(&args),
         Command::Reachability(args) => reachability::run(&args),
         Command::Graspa(GraspaCommand::Score(args)) => graspa_score::run(&args),
+        Command::ExportMcap(args) => export_mcap::run(&args),
         Command::Graspa(GraspaCommand::Virtual(args)) => graspa_virtual::run(&args),
         Command::Bench(BenchCommand::Ports(args)) => bench_ports::run(domain, &args),
         Command::Bench(BenchCommand::Ik(args)) => bench_ik::run(&args),
