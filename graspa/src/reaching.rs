@@ -179,6 +179,22 @@ pub fn score_set(set: &Scene, reached: &[SceneObject], th: &Thresholds) -> Vec<P
 }
 
 /// Per region (index 0 = R1): (poses, reached, reached by GRASPA's script). A pose on the
+/// A note for each pose of `scores` that `path` (a reached-poses file) has no pose for:
+/// such a pose counts as missed.
+pub fn missing_pose_notes(path: &std::path::Path, scores: &[PoseScore]) -> Vec<String> {
+    scores
+        .iter()
+        .filter(|s| s.reached_at.is_none())
+        .map(|s| {
+            format!(
+                "{}: no reached pose {} (counted as missed)",
+                path.display(),
+                s.name
+            )
+        })
+        .collect()
+}
+
 /// boundary of two regions counts in both, as GRASPA's script counts it.
 pub fn tally(scores: &[PoseScore]) -> [(usize, usize, usize); 6] {
     let mut t = [(0, 0, 0); 6];

@@ -27,7 +27,7 @@ use crate::GraspaError;
 use crate::benchmark;
 use crate::board::region_of;
 use crate::experiment::{Experiment, GraspFile};
-use crate::reaching::{OriMetric, PoseScore, Thresholds, score_set, tally};
+use crate::reaching::{OriMetric, PoseScore, Thresholds, missing_pose_notes, score_set, tally};
 use crate::scene::Scene;
 
 /// Which objects enter the layout score.
@@ -298,13 +298,7 @@ pub fn score(exp: &Experiment, opts: &ScoreOptions) -> Result<Report, GraspaErro
         }
         let set = set_of(reached, &mut notes)?;
         let scores = score_set(&set, &reached.objects, &opts.reach);
-        for s in scores.iter().filter(|s| s.reached_at.is_none()) {
-            notes.push(format!(
-                "{}: no reached pose {} (counted as missed)",
-                reached.path.display(),
-                s.name
-            ));
-        }
+        notes.extend(missing_pose_notes(&reached.path, &scores));
         reach_scores.extend(scores);
     }
     let s0 = RegionScores::of(reach_scores);

@@ -126,25 +126,10 @@ impl<'a> GraspPicture<'a> {
     }
 }
 
-/// `sign(v) |v|^e`.
-fn signed_pow(v: f64, e: f64) -> f64 {
-    v.signum() * v.abs().powf(e)
-}
-
 /// The superquadric's wireframe: 5 parallels and 8 meridians, root frame.
 fn wireframe(sq: &Superquadric) -> Vec<Vec<Vector3<f64>>> {
     use std::f64::consts::{FRAC_PI_2, PI};
-    let r = sq.rotation();
-    let [a1, a2, a3] = sq.axes;
-    let at = |eta: f64, omega: f64| {
-        let ce = signed_pow(eta.cos(), sq.e1);
-        let local = Vector3::new(
-            a1 * ce * signed_pow(omega.cos(), sq.e2),
-            a2 * ce * signed_pow(omega.sin(), sq.e2),
-            a3 * signed_pow(eta.sin(), sq.e1),
-        );
-        sq.centre + r * local
-    };
+    let at = |eta: f64, omega: f64| sq.parametric_point(eta, omega);
     let mut curves = Vec::new();
     for k in 1..6 {
         let eta = -FRAC_PI_2 + PI * f64::from(k) / 6.0;

@@ -105,6 +105,22 @@ impl Superquadric {
         d * (-0.5 * self.e1 * self.shape().ln_f(d)).exp()
     }
 
+    /// The surface point of latitude `eta` (-pi/2 to pi/2) and longitude `omega` (0 to 2 pi)
+    /// of the superquadric's parametric form (root frame):
+    /// `(a1 c(eta)^e1 c(omega)^e2, a2 c(eta)^e1 s(omega)^e2, a3 s(eta)^e1)`, signed powers,
+    /// turned and placed. A grid of it draws the surface.
+    pub fn parametric_point(&self, eta: f64, omega: f64) -> Vector3<f64> {
+        let signed_pow = |v: f64, e: f64| v.signum() * v.abs().powf(e);
+        let [a1, a2, a3] = self.axes;
+        let ce = signed_pow(eta.cos(), self.e1);
+        let local = Vector3::new(
+            a1 * ce * signed_pow(omega.cos(), self.e2),
+            a2 * ce * signed_pow(omega.sin(), self.e2),
+            a3 * signed_pow(eta.sin(), self.e1),
+        );
+        self.centre + self.rotation() * local
+    }
+
     /// `n` points of the surface (root frame), the radial projections of `n` directions
     /// spread evenly over the sphere (a Fibonacci lattice). Deterministic; the density
     /// per area is even for an ellipsoid of equal axes and grows towards the flat faces'

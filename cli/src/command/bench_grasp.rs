@@ -21,18 +21,12 @@ use crate::cli::BenchGraspArgs;
 use crate::command::demo::{
     Manager, ObjectResult, Replay, application, is_ack, read_grasp_reply, read_names, reason, teach,
 };
-use crate::command::quantile::{nearest_rank, sorted};
+use crate::command::quantile::median_p90;
 use crate::command::run_app::Application;
 use crate::command::sim::{NAMES_FILE, simulate_shipped};
 
 /// The latency target, milliseconds.
 const GOAL_MS: f64 = 100.0;
-
-/// The median and 90th percentile of `v`, nearest rank.
-fn median_p90(v: &[f64]) -> (f64, f64) {
-    let v = sorted(v);
-    (nearest_rank(&v, 0.5), nearest_rank(&v, 0.9))
-}
 
 /// Waits for the next message of `sub`; when it came.
 fn arrival<M: iolite_ports::Message>(sub: &Subscriber<M>, what: &str) -> anyhow::Result<Instant> {

@@ -30,7 +30,7 @@ use nalgebra::Matrix3;
 use serde_json::{Value, json};
 
 use crate::cli::BenchGraspaArgs;
-use crate::command::quantile::{nearest_rank, sorted};
+use crate::command::quantile::median_p90;
 
 /// The YCB objects timed (folders of `scripts/scenes/objects/`).
 const OBJECTS: [&str; 8] = [
@@ -56,12 +56,6 @@ fn default_data() -> PathBuf {
 
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
-}
-
-/// Median and 90th percentile, nearest rank.
-fn median_p90(v: &[f64]) -> (f64, f64) {
-    let v = sorted(v);
-    (nearest_rank(&v, 0.5), nearest_rank(&v, 0.9))
 }
 
 /// A pose whose rotation has the columns `x`, `y`, `x cross y` at `origin`.

@@ -25,8 +25,8 @@ use foxglove::messages::{
 };
 use foxglove::{Context, Encode};
 use iolite_recording::{Part, PartKind, PixelFormat, Recording};
+use iolite_robots::math::pose_from_wire;
 use iolite_superquadric::Superquadric;
-use nalgebra::{UnitQuaternion, Vector3};
 
 use super::demo::{DemoResults, ObjectResult, RESULTS_FILE};
 use crate::cli::ExportMcapArgs;
@@ -211,31 +211,15 @@ fn identity_pose() -> FgPose {
     }
 }
 
-/// `sign(v) |v|^e`, the superquadric's signed power.
-fn spow(v: f64, e: f64) -> f64 {
-    v.signum() * v.abs().powf(e)
-}
-
 /// The superquadric's surface as a triangle list (root frame): a 24 x 48 grid of its
-/// parametric form, turned and placed.
+/// parametric form.
 fn superquadric_mesh(sq: &Superquadric) -> TriangleListPrimitive {
     const ETA: usize = 24;
     const OMEGA: usize = 48;
-    let rotation = sq
-        .orientation
-        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), sq.yaw));
-    let [a1, a2, a3] = sq.axes;
     let point = |i: usize, j: usize| {
         let eta = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * i as f64 / ETA as f64;
         let omega = std::f64::consts::TAU * j as f64 / OMEGA as f64;
-        let (se, ce) = eta.sin_cos();
-        let (so, co) = omega.sin_cos();
-        let local = Vector3::new(
-            a1 * spow(ce, sq.e1) * spow(co, sq.e2),
-            a2 * spow(ce, sq.e1) * spow(so, sq.e2),
-            a3 * spow(se, sq.e1),
-        );
-        let p = sq.centre + rotation * local;
+        let p = sq.parametric_point(eta, omega);
         FgPoint3 {
             x: p.x,
             y: p.y,
@@ -295,20 +279,26 @@ fn export_results(
             );
             written.superquadrics += 1;
         }
-        let Some(&[x, y, z, ax, ay, az, theta]) = r.pose.as_deref() else {
+        let Some(pose) = r
+            .pose
+            .as_deref()
+            .and_then(|p| <&[f64; 7]>::try_from(p).ok())
+            .and_then(pose_from_wire)
+        else {
             continue;
         };
-        let Some(axis) = nalgebra::Unit::try_new(Vector3::new(ax, ay, az), 1e-12) else {
-            continue;
-        };
-        let q = UnitQuaternion::from_axis_angle(&axis, theta);
+        let (t, q) = (pose.translation.vector, pose.rotation);
         tf.log_with_time(
             &FrameTransforms {
                 transforms: vec![FrameTransform {
                     timestamp: Some(ts),
                     parent_frame_id: "root".to_owned(),
                     child_frame_id: format!("grasp/{}", r.name),
-                    translation: Some(FgVector3 { x, y, z }),
+                    translation: Some(FgVector3 {
+                        x: t.x,
+                        y: t.y,
+                        z: t.z,
+                    }),
                     rotation: Some(FgQuaternion {
                         x: q.i,
                         y: q.j,

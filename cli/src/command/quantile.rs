@@ -17,6 +17,12 @@ pub fn sorted(values: &[f64]) -> Vec<f64> {
     v
 }
 
+/// The median and 90th percentile of `values`, nearest rank.
+pub fn median_p90(values: &[f64]) -> (f64, f64) {
+    let v = sorted(values);
+    (nearest_rank(&v, 0.5), nearest_rank(&v, 0.9))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -82,7 +82,9 @@ use std::process::ExitCode;
 use anyhow::{Context as _, bail};
 use iolite_graspa::board::{Board, DEFAULT_BOARD, parse_board, region_of};
 use iolite_graspa::picture::{ReachabilityView, reachability_png};
-use iolite_graspa::reaching::{OriMetric, PoseScore, Thresholds, ik_reached, s0, score_set, tally};
+use iolite_graspa::reaching::{
+    OriMetric, PoseScore, Thresholds, ik_reached, missing_pose_notes, s0, score_set, tally,
+};
 use iolite_graspa::scene::{Scene, read_scene};
 use nalgebra::Vector3;
 use serde_json::{Value, json};
@@ -173,13 +175,7 @@ pub fn run(args: &ReachabilityArgs) -> anyhow::Result<ExitCode> {
         predicted.push(score_set(set, &ik, &th));
         if let Some(r) = reached_files.get(i) {
             let scores = score_set(set, &r.objects, &th);
-            for s in scores.iter().filter(|s| s.reached_at.is_none()) {
-                notes.push(format!(
-                    "{}: no reached pose {} (counted as missed)",
-                    r.path.display(),
-                    s.name
-                ));
-            }
+            notes.extend(missing_pose_notes(&r.path, &scores));
             real.push(scores);
         }
     }

@@ -213,18 +213,15 @@ struct Sweep<'a> {
     /// The body's pose at angle 0.
     start: &'a Pose,
     joint: &'a Point3,
-    /// Unit joint axis (right-hand rule).
-    axis: &'a Vector3,
+    /// The joint axis (right-hand rule).
+    axis: nalgebra::Unit<Vector3>,
     /// The angle between two collision tests.
     step: f64,
 }
 
 impl Sweep<'_> {
     fn at(&self, angle: f64) -> Pose {
-        let turn = nalgebra::UnitQuaternion::from_axis_angle(
-            &nalgebra::Unit::new_normalize(*self.axis),
-            angle,
-        );
+        let turn = nalgebra::UnitQuaternion::from_axis_angle(&self.axis, angle);
         let about = Pose::from_parts(self.joint.coords.into(), turn)
             * Pose::translation(-self.joint.x, -self.joint.y, -self.joint.z);
         about * self.start
@@ -445,7 +442,7 @@ pub(crate) fn close(
                     shape: shape.as_ref(),
                     start: &start,
                     joint: &joint,
-                    axis: &axis_obj,
+                    axis: nalgebra::Unit::new_normalize(axis_obj),
                     step: revolute_step(&finger.shape, &v3(&origin)),
                 };
                 match sweep.first_contact(range, mesh)? {
