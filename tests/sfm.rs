@@ -66,7 +66,7 @@ fn step_and_read(d: &str, reader: &Subscriber<Image>) -> (u64, FloatImage) {
     let start = Instant::now();
     loop {
         assert!(
-            start.elapsed() < Duration::from_secs(20),
+            start.elapsed() < Duration::from_secs(60),
             "no disparity from sfm"
         );
         if let Some(m) = reader.receive(Some(Duration::from_secs(1))).unwrap() {

@@ -244,7 +244,8 @@ pub fn output_within(mut command: Command, input: &[u8], timeout: Duration) -> O
 
 /// `iolite port rpc NAME WORDS...` and its reply text.
 pub fn rpc(domain: &str, port: &str, words: &[&str]) -> String {
-    let mut args = vec!["port", "rpc", port];
+    // A watchdog, not a timing assertion: a loaded CI machine may take seconds to answer.
+    let mut args = vec!["port", "rpc", "--timeout", "60", port];
     args.extend_from_slice(words);
     let out = iolite(domain, &args);
     assert!(

@@ -88,7 +88,7 @@ impl YarpNet {
             .args(["-b", &net.env.port().to_string(), "-d"])
             .arg(&run)
             .args(args)
-            .stderr(Stdio::null());
+            .stderr(std::fs::File::create(run.join("stderr.txt")).expect("the robot's stderr"));
         let robot = net.robot.insert(Proc::spawn(command));
         let start = Instant::now();
         while !robot
@@ -96,9 +96,10 @@ impl YarpNet {
             .is_some_and(|l| l.contains("READY"))
         {
             assert!(
-                start.elapsed() < Duration::from_secs(90),
-                "the fake robot did not start; see {}",
-                run.display()
+                start.elapsed() < Duration::from_secs(180),
+                "the fake robot did not start within {:?}:\n{}",
+                start.elapsed(),
+                robot_logs(&run)
             );
         }
         net
@@ -187,4 +188,24 @@ pub fn next_data_line(program: &Proc, timeout: Duration) -> Option<String> {
             return Some(line);
         }
     }
+}
+
+/// The fake robot's stderr and the last lines of each of its logs, for a failure message.
+fn robot_logs(run: &Path) -> String {
+    let mut files = vec![run.join("stderr.txt")];
+    if let Ok(dir) = std::fs::read_dir(run.join("logs")) {
+        let mut logs: Vec<_> = dir.flatten().map(|e| e.path()).collect();
+        logs.sort();
+        files.extend(logs);
+    }
+    files
+        .iter()
+        .map(|f| {
+            let text = std::fs::read_to_string(f).unwrap_or_default();
+            let lines: Vec<&str> = text.lines().collect();
+            let tail = lines[lines.len().saturating_sub(8)..].join("\n");
+            format!("--- {}\n{tail}", f.display())
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }

@@ -179,11 +179,15 @@ impl YarpEnv {
     }
 }
 
-/// The first port of `len` consecutive free loopback ports in 20000-60000 (YARP's name
+/// The first port of `len` consecutive free loopback ports in 20000-32000 (YARP's name
 /// server hands out the ports above its own), each call of a process starting elsewhere.
+///
+/// The range stays below Linux's ephemeral ports (32768 and up), which the kernel gives
+/// to outgoing connections at any time: a range checked free there could be taken before
+/// the name server hands it out.
 pub fn free_port_range(len: u16) -> Option<u16> {
     static CALLS: AtomicU32 = AtomicU32::new(0);
-    let slots = 40000 / u32::from(len.max(1));
+    let slots = 12000 / u32::from(len.max(1));
     let first = std::process::id().wrapping_mul(7919);
     (0..slots).find_map(|_| {
         let slot = first.wrapping_add(CALLS.fetch_add(1, Ordering::Relaxed)) % slots;
