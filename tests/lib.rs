@@ -27,3 +27,4 @@ mod sim_recordings;
 mod superquadric_grasp;
 mod urdf_kinematics;
 mod yarp_bridge;
+mod zenoh_bridge;

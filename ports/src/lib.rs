@@ -49,6 +49,7 @@ pub mod bottle;
 mod config;
 mod domain;
 mod error;
+pub mod link;
 pub mod message;
 mod name;
 mod rpc;

@@ -52,6 +52,7 @@
 
 use std::fmt::Debug;
 
+use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The YARP envelope (`yarp::os::Stamp`): a sequence number and the capture time.
@@ -59,7 +60,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// Modules copy the envelope of their input into their output, so a result can be traced to
 /// the frames it came from. `stamp` is seconds, on the clock of the device that captured the
 /// data (the recorded time when replaying).
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct Envelope {
     /// Sequence number, counted by the first writer of the data.
@@ -111,7 +112,7 @@ impl PixelFormat {
 }
 
 /// Geometry of one image inside a message.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct ImageInfo {
     /// Capture time of this image in seconds.
@@ -161,7 +162,7 @@ impl ImageInfo {
 }
 
 /// Header of an [`Image`] message.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("iolite::ImageHeader")]
 pub struct ImageHeader {
@@ -202,7 +203,7 @@ impl ImageHeader {
 }
 
 /// Header of a [`Stereo`] message: both eyes and the encoders read when they were captured.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("iolite::StereoHeader")]
 pub struct StereoHeader {
@@ -223,7 +224,7 @@ pub struct StereoHeader {
 }
 
 /// Header of a [`Cloud`] message.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("iolite::CloudHeader")]
 pub struct CloudHeader {
@@ -238,7 +239,7 @@ pub struct CloudHeader {
 /// A pinhole camera: its pose in the cloud's frame and its intrinsics, so a point of the
 /// cloud can be projected into the camera's image (PCL keeps a cloud's sensor origin the
 /// same way).
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct CameraView {
     /// Rotation from the camera frame (z forward, x right, y down) to the cloud's frame,
@@ -299,7 +300,7 @@ impl CameraView {
 
 /// One point of a [`Cloud`]: position in metres (root frame unless a port says otherwise)
 /// and colour.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct PointXyzRgb {
     /// x in metres.
@@ -319,7 +320,7 @@ pub struct PointXyzRgb {
 }
 
 /// Header of a [`Joints`] message.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("iolite::JointsHeader")]
 pub struct JointsHeader {
@@ -328,7 +329,7 @@ pub struct JointsHeader {
 }
 
 /// Header of a [`Blobs`] message.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("iolite::BlobsHeader")]
 pub struct BlobsHeader {
@@ -342,7 +343,7 @@ pub struct BlobsHeader {
 
 /// One object found by a segmentation module: its bounding box in image pixels, as
 /// lbpExtract's `(tlx tly brx bry)`, its id in the label image and its area.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct Blob {
     /// Top-left x.
@@ -382,7 +383,7 @@ pub fn blobs_bottle(blobs: &[Blob]) -> crate::Bottle {
 }
 
 /// Header of a [`BottleText`] message.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("iolite::BottleHeader")]
 pub struct BottleHeader {
@@ -396,9 +397,9 @@ pub struct BottleHeader {
 /// reader that expects another kind is refused with a clear error instead of misreading.
 pub trait Message: 'static {
     /// The `#[repr(C)]` header.
-    type Header: Debug + Default + Copy + ZeroCopySend + 'static;
+    type Header: Debug + Default + Pod + ZeroCopySend + 'static;
     /// The element type of the payload slice.
-    type Element: Debug + Default + Copy + ZeroCopySend + 'static;
+    type Element: Debug + Default + Pod + ZeroCopySend + 'static;
     /// Which kind this is.
     const KIND: MessageKind;
     /// The envelope inside a header.

@@ -6,7 +6,9 @@ use iolite_ports::{Context, Envelope, Image, Publisher};
 use iolite_yarp::{PackedImage, PixelBlock, PixelSink, YarpError};
 
 use crate::convert;
-use crate::links::{LinkEnv, LinkHandle, context, image_publisher};
+use iolite_ports::link::LinkHandle;
+
+use crate::links::{LinkEnv, context, image_publisher};
 
 /// Where the sink stands with its iolite writer.
 enum Writer {

@@ -2,44 +2,29 @@
 //! port exported as a YARP output, and RPC both ways. Every link keeps trying to (re)connect
 //! while the bridge runs, so a robot's port or the name server may go away and come back.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::sync::mpsc;
-use std::sync::{Arc, Mutex, PoisonError};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use iolite_ports::{
     Blobs, Bottle, BottleHeader, BottleText, Cloud, Context, Domain, Image, Joints, JointsHeader,
-    MessageKind, ModuleName, PortRole, Publisher, RpcClient, RpcServer, Subscriber, Value,
-    blobs_bottle, nack,
+    MessageKind, PortRole, Publisher, RpcClient, RpcServer, Subscriber, blobs_bottle, nack,
 };
 use iolite_yarp::{
     Content, Delivery, InputPort, NameServer, OutputPort, PixelSink, RpcServerPort, SinkFactory,
     YarpError, YarpVersion,
 };
 
+use iolite_ports::link::{LinkHandle, RETRY};
+
 use crate::convert::{self, WireMessage};
 use crate::image_sink::SharedMemorySink;
-
-/// How often a link retries what failed (connecting, registering).
-pub const RETRY: Duration = Duration::from_secs(1);
 
 /// How long a link's loop waits for data before checking its connections.
 pub const POLL: Duration = Duration::from_millis(100);
 
 /// How long an RPC through the bridge may take.
 const RPC_TIMEOUT: Duration = Duration::from_secs(10);
-
-/// What a link reports about itself.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct LinkState {
-    /// The link is connected at both ends.
-    pub connected: bool,
-    /// Messages (or calls) passed.
-    pub messages: u64,
-    /// The last failure, if the link is not connected.
-    pub problem: Option<String>,
-}
 
 /// What every link needs.
 #[derive(Debug, Clone)]
@@ -54,130 +39,9 @@ pub struct LinkEnv {
     pub module: String,
 }
 
-/// One running link.
-#[derive(Debug)]
-pub struct Link {
-    /// `import /icub/cam/left`, `export /SFM/disp:o`, ...
-    pub label: String,
-    state: Arc<Mutex<LinkState>>,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
-}
-
-/// A link's view of its own state and stop flag.
-#[derive(Debug, Clone)]
-pub struct LinkHandle {
-    label: String,
-    state: Arc<Mutex<LinkState>>,
-    stop: Arc<AtomicBool>,
-}
-
-impl LinkHandle {
-    /// True once the bridge asked the link to stop.
-    pub fn stopping(&self) -> bool {
-        self.stop.load(Ordering::Acquire)
-    }
-
-    /// Records a failure (logged when it differs from the last one).
-    pub fn problem(&self, why: impl std::fmt::Display) {
-        let why = why.to_string();
-        let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
-        if s.problem.as_deref() != Some(&why) {
-            log::warn!("{}: {why}", self.label);
-        }
-        s.connected = false;
-        s.problem = Some(why);
-    }
-
-    /// Records that the link is connected.
-    pub fn connected(&self) {
-        let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
-        if !s.connected {
-            log::info!("{}: connected", self.label);
-        }
-        s.connected = true;
-        s.problem = None;
-    }
-
-    /// Counts one message passed.
-    pub fn passed(&self) {
-        self.state
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .messages += 1;
-    }
-
-    /// Sleeps up to `d`, returning early when the link is stopping.
-    pub fn pause(&self, d: Duration) {
-        let end = Instant::now() + d;
-        while !self.stopping() && Instant::now() < end {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    /// Retries `open` every [`RETRY`] until it succeeds or the link stops.
-    pub fn retry<T>(&self, mut open: impl FnMut() -> Result<T, String>) -> Option<T> {
-        while !self.stopping() {
-            match open() {
-                Ok(t) => return Some(t),
-                Err(e) => self.problem(e),
-            }
-            self.pause(RETRY);
-        }
-        None
-    }
-}
-
-impl Link {
-    /// Starts `run` on a thread of its own.
-    pub fn spawn(
-        label: String,
-        run: impl FnOnce(LinkHandle) + Send + 'static,
-    ) -> std::io::Result<Self> {
-        let handle = LinkHandle {
-            label: label.clone(),
-            state: Arc::default(),
-            stop: Arc::default(),
-        };
-        let (state, stop) = (handle.state.clone(), handle.stop.clone());
-        let thread = std::thread::Builder::new()
-            .name(label.clone())
-            .spawn(move || run(handle))?;
-        Ok(Self {
-            label,
-            state,
-            stop,
-            thread: Some(thread),
-        })
-    }
-
-    /// The link's state now.
-    pub fn state(&self) -> LinkState {
-        self.state
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .clone()
-    }
-
-    /// True when the link's thread ended on its own (it gave up).
-    pub fn finished(&self) -> bool {
-        self.thread.as_ref().is_none_or(JoinHandle::is_finished)
-    }
-}
-
-impl Drop for Link {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Release);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
 /// A context (iceoryx2 node) of the link's own.
 pub fn context(env: &LinkEnv, label: &str) -> Result<Context, String> {
-    let name = ModuleName::new(&format!("{}/{label}", env.module)).map_err(|e| e.to_string())?;
-    Context::new(name, env.domain.clone()).map_err(|e| e.to_string())
+    iolite_ports::link::context(&env.domain, &env.module, label)
 }
 
 /// The iolite writer of the image port `name`, sized for images of `len` bytes.
@@ -522,19 +386,4 @@ pub fn rpc_import(env: LinkEnv, name: String, link: LinkHandle) {
             Err(e) => link.problem(e),
         }
     }
-}
-
-/// The text of a link's state for the bridge's `status` reply.
-pub fn describe(link: &Link) -> Value {
-    let s = link.state();
-    let mut b = Bottle::new()
-        .with(Value::String(link.label.clone()))
-        .with(Value::String(
-            if s.connected { "connected" } else { "waiting" }.into(),
-        ))
-        .with(Value::Int(s.messages as i64));
-    if let Some(p) = s.problem {
-        b.push(Value::String(p));
-    }
-    Value::List(b)
 }

@@ -23,12 +23,14 @@ use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, ack
 use iolite_yarp::{NameServer, YarpVersion};
 use serde::{Deserialize, Serialize};
 
-use crate::links::{self, Link, LinkEnv};
+use iolite_ports::link::{Link, LinkHandle, describe};
+
+use crate::links::{self, LinkEnv};
 use crate::motion::{MotionSettings, Mover};
 use crate::stereo::{self, StereoImport};
 
 /// What a link of one kind runs: its environment, its port, its handle.
-type LinkMain = fn(LinkEnv, String, links::LinkHandle);
+type LinkMain = fn(LinkEnv, String, LinkHandle);
 
 /// The module's settings.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -104,15 +106,14 @@ impl Module for BridgeModule {
             module: ctx.name().as_str().to_owned(),
         };
         let mut links = Vec::new();
-        let mut start = |label: String,
-                         run: Box<dyn FnOnce(links::LinkHandle) + Send>|
-         -> Result<(), ModuleError> {
-            links.push(
-                Link::spawn(label, run)
-                    .map_err(|e| ModuleError::from(format!("cannot start a link: {e}")))?,
-            );
-            Ok(())
-        };
+        let mut start =
+            |label: String, run: Box<dyn FnOnce(LinkHandle) + Send>| -> Result<(), ModuleError> {
+                links.push(
+                    Link::spawn(label, run)
+                        .map_err(|e| ModuleError::from(format!("cannot start a link: {e}")))?,
+                );
+                Ok(())
+            };
         let kinds: [(&str, &[String], LinkMain); 4] = [
             ("import", &s.import, links::import),
             ("export", &s.export, links::export),
@@ -161,7 +162,7 @@ impl Module for BridgeModule {
     fn respond(&mut self, _ctx: &Context, cmd: &Bottle) -> Reply {
         match cmd.command().as_deref() {
             Some("status") => Reply::Send(ack([Value::List(
-                self.links.iter().map(links::describe).collect(),
+                self.links.iter().map(describe).collect(),
             )])),
             Some("move_arm" | "move") => {
                 Reply::Send(self.move_command(cmd).unwrap_or_else(|e| nack(&e)))

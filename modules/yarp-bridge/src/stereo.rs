@@ -11,7 +11,9 @@ use iolite_yarp::{Content, Delivery, InputPort, WireImage};
 use serde::{Deserialize, Serialize};
 
 use crate::convert::numbers;
-use crate::links::{LinkEnv, LinkHandle, POLL, RETRY, keep_receiving, report};
+use iolite_ports::link::{LinkHandle, RETRY};
+
+use crate::links::{LinkEnv, POLL, keep_receiving, report};
 
 /// Which YARP ports make the stereo frames, and where they go.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

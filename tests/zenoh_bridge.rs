@@ -1,0 +1,319 @@
+//! Two hosts on one machine: two iolite domains (separate iceoryx2 shared memory), each
+//! with its own `zenoh-bridge`, joined by zenoh over loopback TCP with explicit endpoints
+//! (no multicast). Streams cross with their envelope and bytes unchanged (PNG bit for bit,
+//! JPEG close), RPC crosses as zenoh queries, and the bridges survive each other's death.
+
+use std::net::TcpListener;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use iolite_ports::{
+    Cloud, CloudHeader, Domain, Envelope, Image, ImageHeader, ImageInfo, Message, PixelFormat,
+    PointXyzRgb, PortName, Publisher, PublisherBuilder, Stereo, StereoHeader, Subscriber,
+    SubscriberBuilder,
+};
+
+use iceoryx2::prelude::{Node, ipc};
+
+use crate::util::{Proc, domain, eventually, rpc, wait_for_port};
+
+const WATCHDOG: Duration = Duration::from_secs(60);
+
+/// A loopback TCP port nobody listens on now.
+fn free_port() -> u16 {
+    let l = TcpListener::bind("127.0.0.1:0").expect("a free loopback port");
+    l.local_addr().unwrap().port()
+}
+
+/// Starts `zenoh-bridge --name NAME` in `d` with the RON settings `settings`.
+fn bridge(d: &str, dir: &Path, name: &str, settings: &str) -> Proc {
+    let file = dir.join(format!("{}.ron", name.trim_start_matches('/')));
+    std::fs::write(&file, settings).unwrap();
+    let p = Proc::start(
+        "zenoh-bridge",
+        d,
+        &["--name", name, "--from", file.to_str().unwrap()],
+    );
+    wait_for_port(d, &format!("{name}/rpc"), WATCHDOG);
+    p
+}
+
+fn picture(w: u32, h: u32, seed: u32) -> Vec<u8> {
+    (0..w * h * 3)
+        .map(|i| {
+            let (x, y) = ((i / 3) % w, (i / 3) / w);
+            ((x * 3 + y * 2 + (i % 3) * 70 + seed * 11) % 256) as u8
+        })
+        .collect()
+}
+
+fn envelope(seq: u64) -> Envelope {
+    Envelope {
+        seq,
+        stamp: 1000.0 + seq as f64 / 30.0,
+    }
+}
+
+/// Publishes `make(seq)` with growing `seq` every 20 ms until `sub` receives a message with
+/// the envelope just sent; returns that envelope, the payload sent and the payload received.
+fn send_until_received<M: Message>(
+    publisher: &Publisher<M>,
+    sub: &Subscriber<M>,
+    first_seq: u64,
+    make: impl Fn(u64) -> (M::Header, Vec<M::Element>),
+) -> (Envelope, Vec<M::Element>, Vec<M::Element>, M::Header) {
+    let start = Instant::now();
+    let mut seq = first_seq;
+    loop {
+        assert!(
+            start.elapsed() < WATCHDOG,
+            "nothing crossed the bridge to {}",
+            sub.name()
+        );
+        let (header, payload) = make(seq);
+        publisher.publish(header, &payload).unwrap();
+        let until = Instant::now() + Duration::from_millis(200);
+        while Instant::now() < until {
+            if let Some(m) = sub.receive(Some(Duration::from_millis(20))).unwrap()
+                && m.envelope() == M::envelope(&header)
+            {
+                return (m.envelope(), payload, m.payload().to_vec(), *m.header());
+            }
+        }
+        seq += 1;
+    }
+}
+
+fn image_port(node: &Node<ipc::Service>, name: &str) -> Publisher<Image> {
+    PublisherBuilder::<Image>::new(node, PortName::new(name).unwrap())
+        .initial_len(64 * 48 * 3)
+        .create()
+        .unwrap()
+}
+
+fn image(seq: u64) -> (ImageHeader, Vec<u8>) {
+    let env = envelope(seq);
+    (
+        ImageHeader::new(env, ImageInfo::packed(64, 48, PixelFormat::Rgb8, env.stamp)),
+        picture(64, 48, seq as u32),
+    )
+}
+
+#[test]
+fn streams_and_rpc_cross_two_bridges_unchanged() {
+    let (da, db) = (domain("zba"), domain("zbb"));
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let memory_db = tmp.path().join("memory.ron");
+    let _memory = Proc::start(
+        "memory",
+        &da,
+        &["--name", "/ztmem", "--db", memory_db.to_str().unwrap()],
+    );
+    wait_for_port(&da, "/ztmem/rpc", WATCHDOG);
+    let _a = bridge(
+        &da,
+        tmp.path(),
+        "/zta",
+        &format!(
+            r#"(listen: ["tcp/127.0.0.1:{port}"], key_prefix: "zt1",
+                export: ["/zt/cam:o", (port: "/zt/stereo:o", compression: "png"),
+                         (port: "/zt/jpeg:o", compression: "jpeg:95"), "/zt/cloud:o"],
+                rpc_export: ["/ztmem/rpc"])"#
+        ),
+    );
+    let _b = bridge(
+        &db,
+        tmp.path(),
+        "/ztb",
+        &format!(
+            r#"(connect: ["tcp/127.0.0.1:{port}"], key_prefix: "zt1",
+                import: ["/zt/cam:o", "/zt/stereo:o", (port: "/zt/jpeg:o", latest_only: true),
+                         "/zt/cloud:o"],
+                rpc_import: ["/ztmem/rpc"], rpc_timeout: 5)"#
+        ),
+    );
+    let (dom_a, dom_b) = (Domain::named(&da).unwrap(), Domain::named(&db).unwrap());
+    let (node_a, node_b) = (dom_a.node("zt-src").unwrap(), dom_b.node("zt-dst").unwrap());
+    let sub = |name: &str| PortName::new(name).unwrap();
+
+    // A raw image: the same bytes and envelope on the other host.
+    let cam = image_port(&node_a, "/zt/cam:o");
+    let cam_b = SubscriberBuilder::<Image>::new(&node_b, sub("/zt/cam:o"))
+        .create()
+        .unwrap();
+    let (env, sent, got, header) = send_until_received(&cam, &cam_b, 1, image);
+    assert_eq!(got, sent);
+    assert_eq!(header, image(env.seq).0);
+    // Once connected, every frame crosses in order.
+    for seq in env.seq + 1..env.seq + 6 {
+        let (h, p) = image(seq);
+        cam.publish(h, &p).unwrap();
+        let m = cam_b
+            .receive(Some(Duration::from_secs(10)))
+            .unwrap()
+            .expect("the next frame");
+        assert_eq!((m.envelope(), m.payload()), (envelope(seq), &p[..]));
+    }
+
+    // A stereo frame compressed with PNG: bit for bit, the encoders in its header too.
+    let stereo = PublisherBuilder::<Stereo>::new(&node_a, sub("/zt/stereo:o"))
+        .initial_len(2 * 64 * 48 * 3)
+        .create()
+        .unwrap();
+    let stereo_b = SubscriberBuilder::<Stereo>::new(&node_b, sub("/zt/stereo:o"))
+        .create()
+        .unwrap();
+    let make_stereo = |seq: u64| {
+        let env = envelope(seq);
+        let info = ImageInfo::packed(64, 48, PixelFormat::Rgb8, env.stamp);
+        let header = StereoHeader {
+            envelope: env,
+            left: info,
+            right: info,
+            head: [-10.0, 0.0, 5.0, -20.0, 3.0, 7.5],
+            torso: [1.0, 2.0, 3.0],
+            head_stamp: env.stamp - 0.001,
+            torso_stamp: env.stamp - 0.002,
+        };
+        let mut pixels = picture(64, 48, seq as u32);
+        pixels.extend(picture(64, 48, seq as u32 + 1));
+        (header, pixels)
+    };
+    let (env, sent, got, header) = send_until_received(&stereo, &stereo_b, 100, make_stereo);
+    assert_eq!(got, sent, "PNG is lossless");
+    assert_eq!(header, make_stereo(env.seq).0);
+
+    // JPEG: the envelope exact, the pixels close.
+    let jpeg = image_port(&node_a, "/zt/jpeg:o");
+    let jpeg_b = SubscriberBuilder::<Image>::new(&node_b, sub("/zt/jpeg:o"))
+        .create()
+        .unwrap();
+    let (_, sent, got, _) = send_until_received(&jpeg, &jpeg_b, 200, image);
+    let error = sent
+        .iter()
+        .zip(&got)
+        .map(|(a, b)| f64::from(a.abs_diff(*b)))
+        .sum::<f64>()
+        / sent.len() as f64;
+    assert!(error < 6.0, "JPEG mean error {error}");
+
+    // A cloud: elements of 16 bytes, the camera view of its header.
+    let cloud = PublisherBuilder::<Cloud>::new(&node_a, sub("/zt/cloud:o"))
+        .initial_len(100)
+        .create()
+        .unwrap();
+    let cloud_b = SubscriberBuilder::<Cloud>::new(&node_b, sub("/zt/cloud:o"))
+        .create()
+        .unwrap();
+    let make_cloud = |seq: u64| {
+        let mut header = CloudHeader {
+            envelope: envelope(seq),
+            ..Default::default()
+        };
+        header.view.fx = 257.3;
+        header.view.width = 320;
+        let points = (0..100)
+            .map(|i| PointXyzRgb {
+                x: -0.3 + i as f32 * 1e-3,
+                y: seq as f32 * 1e-3,
+                z: 0.05,
+                r: i as u8,
+                g: 7,
+                b: 200,
+                pad: 0,
+            })
+            .collect();
+        (header, points)
+    };
+    let (env, sent, got, header) = send_until_received(&cloud, &cloud_b, 300, make_cloud);
+    assert_eq!(got, sent);
+    assert_eq!(header, make_cloud(env.seq).0);
+
+    // RPC: memory runs on host A, host B talks to it under its own name.
+    assert_eq!(
+        rpc(
+            &db,
+            "/ztmem/rpc",
+            &["[add] ((entity object) (name octopus))"]
+        ),
+        "[ack] (id 0)"
+    );
+    assert_eq!(
+        rpc(&da, "/ztmem/rpc", &["[get] ((id 0))"]),
+        "[ack] ((id 0) (entity object) (name octopus))"
+    );
+    assert!(rpc(&db, "/ztmem/rpc", &["[get] ((id 5))"]).starts_with("[nack]"));
+    let status = rpc(&db, "/ztb/rpc", &["status"]);
+    assert!(
+        status.contains("\"import /zt/cam:o\" connected"),
+        "{status}"
+    );
+    assert!(
+        status.contains("\"rpc_import /ztmem/rpc\" connected"),
+        "{status}"
+    );
+    drop((cam, cam_b, stereo, stereo_b, jpeg, jpeg_b, cloud, cloud_b));
+    drop((node_a, node_b));
+}
+
+#[test]
+fn bridges_killed_and_restarted_reconnect_and_a_lost_peer_is_reported() {
+    let (da, db) = (domain("zka"), domain("zkb"));
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let memory_db = tmp.path().join("memory.ron");
+    let _memory = Proc::start(
+        "memory",
+        &da,
+        &["--name", "/zkmem", "--db", memory_db.to_str().unwrap()],
+    );
+    wait_for_port(&da, "/zkmem/rpc", WATCHDOG);
+    let settings_a = format!(
+        r#"(listen: ["tcp/127.0.0.1:{port}"], key_prefix: "zt2", export: ["/zk/cam:o"],
+            rpc_export: ["/zkmem/rpc"])"#
+    );
+    let settings_b = format!(
+        r#"(connect: ["tcp/127.0.0.1:{port}"], key_prefix: "zt2", import: ["/zk/cam:o"],
+            rpc_import: ["/zkmem/rpc"], rpc_timeout: 2)"#
+    );
+    let mut a = bridge(&da, tmp.path(), "/zka", &settings_a);
+    let mut b = bridge(&db, tmp.path(), "/zkb", &settings_b);
+    let (dom_a, dom_b) = (Domain::named(&da).unwrap(), Domain::named(&db).unwrap());
+    let (node_a, node_b) = (dom_a.node("zk-src").unwrap(), dom_b.node("zk-dst").unwrap());
+    let cam = image_port(&node_a, "/zk/cam:o");
+    let cam_b = SubscriberBuilder::<Image>::new(&node_b, PortName::new("/zk/cam:o").unwrap())
+        .create()
+        .unwrap();
+    let (env, ..) = send_until_received(&cam, &cam_b, 1, image);
+    assert!(rpc(&db, "/zkmem/rpc", &["[ask] (all)"]).starts_with("[ack]"));
+
+    // Host A's bridge dies: B says so, and an RPC through B fails fast with a reason.
+    a.kill9();
+    eventually("B reports the lost exporter", WATCHDOG, || {
+        rpc(&db, "/zkb/rpc", &["status"]).contains("no bridge exports /zk/cam:o now")
+    });
+    let start = Instant::now();
+    let reply = rpc(&db, "/zkmem/rpc", &["[ask] (all)"]);
+    assert!(reply.starts_with("[nack]"), "{reply}");
+    assert!(reply.contains("no host answered /zkmem/rpc"), "{reply}");
+    assert!(
+        start.elapsed() < Duration::from_secs(20),
+        "{:?}",
+        start.elapsed()
+    );
+
+    // It comes back: streaming and RPC resume, B was never restarted.
+    a = bridge(&da, tmp.path(), "/zka", &settings_a);
+    let (env, ..) = send_until_received(&cam, &cam_b, env.seq + 1000, image);
+    eventually("RPC through the restarted bridge", WATCHDOG, || {
+        rpc(&db, "/zkmem/rpc", &["[ask] (all)"]).starts_with("[ack]")
+    });
+
+    // Host B's bridge dies and comes back: it connects to A again by itself.
+    b.kill9();
+    b = bridge(&db, tmp.path(), "/zkb", &settings_b);
+    send_until_received(&cam, &cam_b, env.seq + 1000, image);
+    assert!(rpc(&db, "/zkmem/rpc", &["[ask] (all)"]).starts_with("[ack]"));
+    drop((cam, cam_b, node_a, node_b, a, b));
+}
