@@ -317,3 +317,142 @@ fn bridges_killed_and_restarted_reconnect_and_a_lost_peer_is_reported() {
     assert!(rpc(&db, "/zkmem/rpc", &["[ask] (all)"]).starts_with("[ack]"));
     drop((cam, cam_b, node_a, node_b, a, b));
 }
+
+/// A second host's network: a network namespace joined to this one by a veth pair, this
+/// side `10.<a>.<b>.1`, the other `10.<a>.<b>.2`. Removed when dropped (deleting the
+/// namespace deletes the pair).
+struct OtherHost {
+    ns: String,
+    here: String,
+}
+
+impl OtherHost {
+    /// Makes the namespace and the link, or says why it cannot (not root, no `ip`).
+    fn create(tag: u8) -> Result<Self, String> {
+        let pid = std::process::id();
+        let ns = format!("iolz{pid}{tag}");
+        let host_if = format!("vz{}{tag}", pid % 100_000);
+        let (a, b) = ((pid % 250) as u8 + 1, tag);
+        let here = format!("10.{a}.{b}.1");
+        let there = format!("10.{a}.{b}.2");
+        let ip = |args: &[&str]| -> Result<(), String> {
+            let out = std::process::Command::new("ip")
+                .args(args)
+                .output()
+                .map_err(|e| format!("cannot run ip: {e}"))?;
+            out.status.success().then_some(()).ok_or_else(|| {
+                format!(
+                    "ip {}: {}",
+                    args.join(" "),
+                    String::from_utf8_lossy(&out.stderr)
+                )
+            })
+        };
+        ip(&["netns", "add", &ns])?;
+        let host = Self {
+            ns: ns.clone(),
+            here: here.clone(),
+        };
+        let peer_if = format!("{host_if}p");
+        ip(&[
+            "link", "add", &host_if, "type", "veth", "peer", "name", &peer_if,
+        ])?;
+        ip(&["link", "set", &peer_if, "netns", &ns])?;
+        ip(&["addr", "add", &format!("{here}/30"), "dev", &host_if])?;
+        ip(&["link", "set", &host_if, "up"])?;
+        let inside = |args: &[&str]| {
+            let mut all = vec!["netns", "exec", &ns, "ip"];
+            all.extend_from_slice(args);
+            ip(&all)
+        };
+        inside(&["addr", "add", &format!("{there}/30"), "dev", &peer_if])?;
+        inside(&["link", "set", &peer_if, "up"])?;
+        inside(&["link", "set", "lo", "up"])?;
+        Ok(host)
+    }
+
+    /// `zenoh-bridge` started inside the namespace, in iolite domain `d`.
+    fn bridge(&self, d: &str, dir: &Path, name: &str, settings: &str) -> Proc {
+        let file = dir.join(format!("{}.ron", name.trim_start_matches('/')));
+        std::fs::write(&file, settings).unwrap();
+        let mut command = std::process::Command::new("ip");
+        command
+            .args(["netns", "exec", &self.ns])
+            .arg(crate::util::bin("zenoh-bridge"))
+            .args(["--name", name, "--from", file.to_str().unwrap()])
+            .env("IOLITE_DOMAIN", d)
+            .env("RUST_LOG", "info");
+        let p = Proc::spawn(command);
+        wait_for_port(d, &format!("{name}/rpc"), WATCHDOG);
+        p
+    }
+}
+
+impl Drop for OtherHost {
+    fn drop(&mut self) {
+        // Deleting the namespace deletes its end of the veth pair, and with it this end.
+        let _ = std::process::Command::new("ip")
+            .args(["netns", "del", &self.ns])
+            .status();
+    }
+}
+
+#[test]
+fn a_bridge_on_another_network_namespace_carries_streams_and_rpc_over_veth() {
+    let host = match OtherHost::create(1) {
+        Ok(h) => h,
+        Err(why) => {
+            eprintln!(
+                "SKIPPED: cannot make a second network namespace here ({why}); the loopback \
+                 tests above cover the bridge between two iolite domains"
+            );
+            return;
+        }
+    };
+    let (da, db) = (domain("zna"), domain("znb"));
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let memory_db = tmp.path().join("memory.ron");
+    let _memory = Proc::start(
+        "memory",
+        &da,
+        &["--name", "/znmem", "--db", memory_db.to_str().unwrap()],
+    );
+    wait_for_port(&da, "/znmem/rpc", WATCHDOG);
+    // Host A listens on its veth address only: host B reaches it across the link.
+    let _a = bridge(
+        &da,
+        tmp.path(),
+        "/zna",
+        &format!(
+            r#"(listen: ["tcp/{}:{port}"], key_prefix: "zt3",
+                export: [(port: "/zn/cam:o", compression: "png")], rpc_export: ["/znmem/rpc"])"#,
+            host.here
+        ),
+    );
+    let _b = host.bridge(
+        &db,
+        tmp.path(),
+        "/znb",
+        &format!(
+            r#"(connect: ["tcp/{}:{port}"], key_prefix: "zt3", import: ["/zn/cam:o"],
+                rpc_import: ["/znmem/rpc"], rpc_timeout: 5)"#,
+            host.here
+        ),
+    );
+    let (dom_a, dom_b) = (Domain::named(&da).unwrap(), Domain::named(&db).unwrap());
+    let (node_a, node_b) = (dom_a.node("zn-src").unwrap(), dom_b.node("zn-dst").unwrap());
+    let cam = image_port(&node_a, "/zn/cam:o");
+    let cam_b = SubscriberBuilder::<Image>::new(&node_b, PortName::new("/zn/cam:o").unwrap())
+        .create()
+        .unwrap();
+    let (env, sent, got, _) = send_until_received(&cam, &cam_b, 1, image);
+    assert_eq!(got, sent);
+    assert_eq!(env, envelope(env.seq));
+    assert_eq!(
+        rpc(&db, "/znmem/rpc", &["[add] ((name ball))"]),
+        "[ack] (id 0)"
+    );
+    assert!(rpc(&da, "/znmem/rpc", &["[get] ((id 0))"]).contains("ball"));
+    drop((cam, cam_b, node_a, node_b));
+}
