@@ -530,6 +530,30 @@ pub enum BenchCommand {
     /// GRASPA: scoring a whole experiment folder, and computed grasp quality S3 with
     /// perturbations per grasp, for both hand models and contact models.
     Graspa(BenchGraspaArgs),
+    /// Stereo frames between two hosts' domains through two zenoh-bridge processes on
+    /// loopback, raw, PNG and JPEG, against a plain TCP copy of the same bytes.
+    Bridge(BenchBridgeArgs),
+}
+
+/// `iolite bench bridge`
+#[derive(Debug, Args)]
+pub struct BenchBridgeArgs {
+    /// Frames per case in the latency phase (the first 10 are not measured).
+    #[arg(long, default_value_t = 150)]
+    pub frames: usize,
+    /// Send rate of the latency phase, frames per second.
+    #[arg(long, default_value_t = 30.0)]
+    pub rate: f64,
+    /// Seconds of frames written back to back, per case, for the throughput.
+    #[arg(long, default_value_t = 1.5)]
+    pub flood: f64,
+    /// A zenoh setting for both bridges, PATH=JSON5 (repeatable), as their `zenoh_config`:
+    /// `--zenoh-config transport/unicast/lowlatency=true`.
+    #[arg(long = "zenoh-config", value_name = "PATH=JSON5")]
+    pub zenoh_config: Vec<String>,
+    /// Print only the JSON summary line.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `iolite bench graspa`

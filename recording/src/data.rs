@@ -78,7 +78,10 @@ impl Entry {
         let rest = rest.trim_start();
         let payload = match kind {
             PartKind::Bottle => Payload::Bottle(rest.to_owned()),
-            PartKind::Image { .. } | PartKind::Depth | PartKind::DepthCompressed => {
+            PartKind::Image { .. }
+            | PartKind::Depth
+            | PartKind::DepthCompressed
+            | PartKind::Cloud => {
                 let (file, code) = split_word(rest).ok_or("expected an image file name")?;
                 if !is_plain_file_name(file) {
                     return Err(format!("image file name `{file}` is not a plain file name"));

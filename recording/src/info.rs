@@ -78,11 +78,15 @@ pub enum PartKind {
     Depth,
     /// Compressed depth images (`Type: DepthCompressed;`).
     DepthCompressed,
+    /// Point clouds (`Type: PointCloud:ply;`, iolite's own): one binary PLY file per
+    /// message next to `data.log`, openable in MeshLab, CloudCompare or Open3D.
+    Cloud,
 }
 
 impl PartKind {
     /// The text of the `Type:` line for this kind, without the trailing `;`
-    /// (`Bottle`, `Image`, `Image:png`, `Image:jpg`, `Depth`, `DepthCompressed`).
+    /// (`Bottle`, `Image`, `Image:png`, `Image:jpg`, `Depth`, `DepthCompressed`,
+    /// `PointCloud:ply`).
     pub fn as_type_str(self) -> &'static str {
         match self {
             PartKind::Bottle => "Bottle",
@@ -97,6 +101,7 @@ impl PartKind {
             } => "Image:jpg",
             PartKind::Depth => "Depth",
             PartKind::DepthCompressed => "DepthCompressed",
+            PartKind::Cloud => "PointCloud:ply",
         }
     }
 
@@ -123,6 +128,8 @@ impl PartKind {
             Some(PartKind::Depth)
         } else if is("DepthCompressed") {
             Some(PartKind::DepthCompressed)
+        } else if is("PointCloud:ply") {
+            Some(PartKind::Cloud)
         } else {
             None
         }

@@ -4,13 +4,13 @@
 //! recorded port. A part folder holds:
 //!
 //! - `info.log`: `Type: Bottle;` (or `Image;`, `Image:png;`, `Image:jpg;`, `Depth;`,
-//!   `DepthCompressed;`), `Stamp: tx;` (or `rx;`, `tx+rx;`), then
+//!   `DepthCompressed;`, or iolite's `PointCloud:ply;`), `Stamp: tx;` (or `rx;`, `tx+rx;`), then
 //!   `[<time>] /source/port [connected]` / `[disconnected]` lines — see [`Info`];
 //! - `data.log`: one line per message, `<seq> <stamp> <payload>` (two stamps for
 //!   `tx+rx`), the payload being the Bottle in YARP text form or, for images, a file name
 //!   and pixel code such as `00000042.ppm [rgb]` — see [`Entry`];
 //! - for images, the frame files named in `data.log`: binary PPM (colour) and PGM (mono),
-//!   or PNG — see [`Frame`].
+//!   or PNG — see [`Frame`]; for point clouds, binary PLY files ([`write_ply`]).
 //!
 //! A part is named by its folder's path relative to the root, components joined with `_`
 //! (`session/cam/left` under root `session` is part `cam_left`).
@@ -78,7 +78,7 @@ pub use data::{Entry, Payload, parse_data};
 pub use frame::{Frame, FrameError, LoadError, PixelFormat};
 pub use info::{ImageFileFormat, Info, ParseError, PartKind, StampKind};
 pub use pfm::FloatImage;
-pub use ply::write_ply;
+pub use ply::{write_ply, write_ply_with_comments};
 pub use read::{DATA_FILE, INFO_FILE, OpenError, Part, Recording, discover_parts, is_part_dir};
 pub use sources::{Found, Source, Sources};
 pub use stamps::{latest_at_or_before, nearest};

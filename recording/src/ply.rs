@@ -8,12 +8,32 @@ use std::io::Write;
 /// # Errors
 /// The writer's I/O error.
 pub fn write_ply(
+    out: impl Write,
+    points: impl ExactSizeIterator<Item = ([f32; 3], [u8; 3])>,
+) -> std::io::Result<()> {
+    write_ply_with_comments(out, &[], points)
+}
+
+/// As [`write_ply`], with one `comment` header line per entry of `comments` (a line break
+/// inside one is written as a space).
+///
+/// # Errors
+/// The writer's I/O error.
+pub fn write_ply_with_comments(
     mut out: impl Write,
+    comments: &[String],
     points: impl ExactSizeIterator<Item = ([f32; 3], [u8; 3])>,
 ) -> std::io::Result<()> {
     write!(
         out,
-        "ply\nformat binary_little_endian 1.0\ncomment written by iolite\nelement vertex {}\n\
+        "ply\nformat binary_little_endian 1.0\ncomment written by iolite\n"
+    )?;
+    for c in comments {
+        writeln!(out, "comment {}", c.replace(['\n', '\r'], " "))?;
+    }
+    write!(
+        out,
+        "element vertex {}\n\
          property float x\nproperty float y\nproperty float z\n\
          property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n",
         points.len()

@@ -183,7 +183,7 @@ impl PartWriter {
     /// `data.log`.
     ///
     /// Refuses a folder that exists already ([`WriteError::AlreadyExists`]). Bottle, PPM/PGM
-    /// image (`Type: Image;`) and PNG image parts can be written; other kinds are
+    /// image (`Type: Image;`), PNG image and point-cloud parts can be written; other kinds are
     /// [`WriteError::UnsupportedKind`].
     pub fn create(
         dir: impl AsRef<Path>,
@@ -207,7 +207,7 @@ impl PartWriter {
             });
         }
         match kind {
-            PartKind::Bottle | PartKind::Image { .. } => {}
+            PartKind::Bottle | PartKind::Image { .. } | PartKind::Cloud => {}
             PartKind::Depth | PartKind::DepthCompressed => {
                 return Err(WriteError::UnsupportedKind { kind });
             }
@@ -369,6 +369,47 @@ impl PartWriter {
             payload: Payload::Image {
                 file,
                 pixel_code: Some(frame.format.pixel_code().to_owned()),
+            },
+        })?;
+        self.images += 1;
+        Ok(())
+    }
+
+    /// Appends a point-cloud message: writes `points` (metres, colour) to `{index:08}.ply`,
+    /// `index` counting the files written from 0, with `comments` in its header, then the
+    /// `data.log` line `<seq> <stamp> <file>`.
+    pub fn write_cloud(
+        &mut self,
+        seq: i64,
+        stamp: f64,
+        comments: &[String],
+        points: impl ExactSizeIterator<Item = ([f32; 3], [u8; 3])>,
+    ) -> Result<(), WriteError> {
+        if self.kind != PartKind::Cloud {
+            return Err(WriteError::WrongKind {
+                dir: self.dir.clone(),
+                kind: self.kind,
+                what: "a point cloud",
+            });
+        }
+        self.check_stamp(seq, stamp)?;
+        let file = format!("{:08}.ply", self.images);
+        let path = self.dir.join(&file);
+        // As for images: a file of this index can only be left over from a failed write.
+        File::create(&path)
+            .map(std::io::BufWriter::new)
+            .and_then(|mut f| {
+                crate::ply::write_ply_with_comments(&mut f, comments, points)?;
+                f.flush()
+            })
+            .map_err(io_error(&path))?;
+        self.append_line(&Entry {
+            seq,
+            stamp,
+            extra_stamp: None,
+            payload: Payload::Image {
+                file,
+                pixel_code: None,
             },
         })?;
         self.images += 1;

@@ -299,7 +299,7 @@ impl fmt::Display for Case {
 // ------------------------------------------------------------------------------------------
 
 /// `CLOCK_MONOTONIC` in nanoseconds; the same clock in every process of the machine.
-fn now_ns() -> u64 {
+pub(crate) fn now_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
@@ -334,7 +334,7 @@ fn pattern_frame(len: usize) -> Vec<u8> {
 }
 
 /// Writes the markers of frame `seq` into `frame`.
-fn mark(frame: &mut [u8], seq: u64) {
+pub(crate) fn mark(frame: &mut [u8], seq: u64) {
     for k in 0..3 {
         let pos = marker_pos(frame.len(), k);
         frame[pos] = marker(seq, k);
@@ -473,7 +473,7 @@ impl Control {
 }
 
 /// The writing end of one transport.
-trait FrameSink {
+pub(crate) trait FrameSink {
     /// Sends `frame` (complete, markers included) as frame `seq`; the stamp is taken once
     /// the frame is complete in the transport's send memory.
     fn send(&mut self, seq: u64, frame: &[u8]) -> anyhow::Result<()>;
@@ -539,9 +539,9 @@ impl FrameSink for RawSink {
 }
 
 /// Sender through TCP: a fixed header, then the payload, as YARP's tcp carrier does.
-struct TcpSink {
+pub(crate) struct TcpSink {
     /// The connection.
-    stream: TcpStream,
+    pub(crate) stream: TcpStream,
 }
 
 impl FrameSink for TcpSink {
@@ -846,17 +846,17 @@ impl Drop for SenderChild {
 
 /// A frame as the reader saw it.
 #[derive(Debug, Clone, Copy)]
-struct Got {
+pub(crate) struct Got {
     /// Sequence number, with flags.
-    seq: u64,
+    pub(crate) seq: u64,
     /// When the frame was complete at the sender (`CLOCK_MONOTONIC` ns).
-    stamp_ns: u64,
+    pub(crate) stamp_ns: u64,
     /// When the reader held it (`CLOCK_MONOTONIC` ns).
-    recv_ns: u64,
+    pub(crate) recv_ns: u64,
 }
 
 /// The reading end of one transport.
-trait FrameSource {
+pub(crate) trait FrameSource {
     /// Waits up to `timeout` for the next frame and verifies it; `None` on timeout.
     fn next(&mut self, timeout: Duration) -> anyhow::Result<Option<Got>>;
 }
@@ -951,11 +951,11 @@ impl FrameSource for RawSource {
 }
 
 /// Reader through TCP.
-struct TcpSource {
+pub(crate) struct TcpSource {
     /// The accepted connection (blocking, with a read timeout).
-    stream: TcpStream,
+    pub(crate) stream: TcpStream,
     /// The frame buffer, preallocated.
-    buf: Vec<u8>,
+    pub(crate) buf: Vec<u8>,
 }
 
 impl FrameSource for TcpSource {

@@ -151,6 +151,17 @@ fn export_part(
                 }
             }
         }
+        PartKind::Cloud => {
+            let ch = channel::<PointCloud>(ctx, &topic);
+            for (i, e) in part.entries.iter().enumerate() {
+                let path = part
+                    .file_path(i)
+                    .with_context(|| format!("part {}: cloud {i} has no file", part.name))?;
+                let (ts, nanos) = stamp(e.stamp);
+                ch.log_with_time(&point_cloud(&path, ts)?, nanos);
+                written.clouds += 1;
+            }
+        }
         PartKind::Depth | PartKind::DepthCompressed => {
             log::warn!("part {}: depth images are not exported to MCAP", part.name);
         }

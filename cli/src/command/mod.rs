@@ -1,5 +1,6 @@
 //! One file per verb; [`run`] dispatches.
 
+pub mod bench_bridge;
 pub mod bench_grasp;
 mod bench_graspa;
 pub mod bench_ik;
@@ -52,5 +53,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench(BenchCommand::Grasp(args)) => bench_grasp::run(&args),
         Command::Bench(BenchCommand::Yarp(args)) => bench_yarp::run(&args),
         Command::Bench(BenchCommand::Graspa(args)) => bench_graspa::run(&args),
+        Command::Bench(BenchCommand::Bridge(args)) => bench_bridge::run(&args),
     }
 }

@@ -387,7 +387,7 @@ fn objects_ron(world: &World) -> String {
 
 /// The scene file: the path as given, or else a shipped scene of that name
 /// (`scripts/scenes/<name>.ron` of the source tree, e.g. `isolated`, `clutter`).
-fn scene_path(given: &Path) -> PathBuf {
+pub(crate) fn scene_path(given: &Path) -> PathBuf {
     if given.exists() {
         return given.to_owned();
     }

@@ -260,7 +260,7 @@ pub fn import(env: BridgeEnv, spec: ImportPort, link: LinkHandle) {
                 drop(frame);
                 for_kind!(
                     kind,
-                    import_kind(&ctx, &spec, &link, &samples, &mut offered, bytes)
+                    import_kind(&ctx, &spec, &link, &samples, &mut offered, &bytes)
                 );
                 return;
             }
@@ -277,7 +277,7 @@ fn import_kind<M: Message>(
     link: &LinkHandle,
     samples: &Samples,
     offered: &mut Offered,
-    first: Cow<'_, [u8]>,
+    first: &[u8],
 ) {
     let elements = first.len() / size_of::<M::Element>().max(1);
     let Some(publisher) = link.retry(|| {
@@ -288,30 +288,28 @@ fn import_kind<M: Message>(
     }) else {
         return;
     };
-    let mut pending = Some(first.into_owned());
-    while !link.stopping() {
-        let bytes = match pending.take() {
-            Some(b) => Cow::Owned(b),
-            None => match samples.recv_timeout(POLL) {
-                Ok(Some(s)) => Cow::Owned(s.payload().to_bytes().into_owned()),
-                Ok(None) => {
-                    if !offered.update() {
-                        link.problem(format!("no bridge exports {} now", spec.port));
-                    }
-                    continue;
-                }
-                Err(e) => {
-                    link.problem(format!("zenoh subscriber: {e}"));
-                    return;
-                }
-            },
-        };
-        match wire::decode(&bytes).and_then(|f| wire::publish(&publisher, &f)) {
+    // Decoded from zenoh's own buffer, copied once: into shared memory.
+    let republish =
+        |bytes: &[u8]| match wire::decode(bytes).and_then(|f| wire::publish(&publisher, &f)) {
             Ok(()) => {
                 link.connected();
                 link.passed();
             }
             Err(e) => link.problem(format!("{}: {e}", spec.port)),
+        };
+    republish(first);
+    while !link.stopping() {
+        match samples.recv_timeout(POLL) {
+            Ok(Some(s)) => republish(&s.payload().to_bytes()),
+            Ok(None) => {
+                if !offered.update() {
+                    link.problem(format!("no bridge exports {} now", spec.port));
+                }
+            }
+            Err(e) => {
+                link.problem(format!("zenoh subscriber: {e}"));
+                return;
+            }
         }
     }
 }

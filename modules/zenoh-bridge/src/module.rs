@@ -12,6 +12,7 @@
 //! | `rpc_export` | local RPC ports answered for other hosts |
 //! | `rpc_import` | remote RPC ports served here under the same name |
 //! | `rpc_timeout` | seconds an RPC through the bridge may take (10) |
+//! | `zenoh_config` | any other zenoh setting, path to JSON5 value: `{"transport/unicast/lowlatency": "true"}` |
 //!
 //! RPC on `<name>/rpc`: `status` answers `[ack] ((link state messages [problem]) ...)`.
 

@@ -74,6 +74,9 @@ pub struct ZenohBridgeSettings {
     pub rpc_import: Vec<String>,
     /// Seconds an RPC through the bridge may take.
     pub rpc_timeout: f64,
+    /// Any other zenoh setting, by its path in zenoh's configuration and a JSON5 value:
+    /// `{"transport/unicast/lowlatency": "true"}`. Applied after the settings above.
+    pub zenoh_config: std::collections::BTreeMap<String, String>,
 }
 
 impl Default for ZenohBridgeSettings {
@@ -89,6 +92,7 @@ impl Default for ZenohBridgeSettings {
             rpc_export: Vec::new(),
             rpc_import: Vec::new(),
             rpc_timeout: 10.0,
+            zenoh_config: Default::default(),
         }
     }
 }
@@ -189,6 +193,9 @@ impl ZenohBridgeSettings {
             "scouting/multicast/enabled",
             self.multicast.to_string(),
         )?;
+        for (key, value) in &self.zenoh_config {
+            set(&mut config, key, value.clone())?;
+        }
         Ok(config)
     }
 }
