@@ -3,7 +3,10 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use iolite_ports::{Bottle, Domain, PortName, Stereo, SubscriberBuilder, Value};
+use iolite_ports::{
+    Bottle, Cloud, CloudHeader, Domain, PointXyzRgb, PortName, Stereo, StereoHeader,
+    SubscriberBuilder, Value,
+};
 use iolite_recording::{Frame, ImageFileFormat, PartKind, PixelFormat, Recording, RecordingWriter};
 
 use crate::util::{Proc, domain, eventually, rpc, wait_for_port};
@@ -292,4 +295,176 @@ fn modules_refuse_bad_settings_with_the_reason() {
         !tmp.path().join("new").exists(),
         "a refused start creates no folder"
     );
+}
+
+/// A stereo frame and the encoders in it, as a player sends them.
+fn first_stereo_frame(d: &str, player: &str) -> (iolite_ports::Envelope, StereoHeader, Vec<u8>) {
+    let domain = Domain::named(d).unwrap();
+    let node = domain.node("stereo-reader").unwrap();
+    let reader = SubscriberBuilder::<Stereo>::new(
+        &node,
+        PortName::new(&format!("{player}/stereo:o")).unwrap(),
+    )
+    .depth(4)
+    .create()
+    .unwrap();
+    for _ in 0..8 {
+        assert_eq!(rpc(d, &format!("{player}/rpc:i"), &["step"]), "[ok]");
+        if let Some(m) = reader.receive(Some(Duration::from_secs(1))).unwrap() {
+            return (m.envelope(), *m.header(), m.payload().to_vec());
+        }
+    }
+    panic!("no stereo frame from {player}");
+}
+
+#[test]
+fn stereo_and_cloud_ports_are_recorded_and_the_stereo_folder_replays() {
+    let d = domain("recsc");
+    let tmp = tempfile::tempdir().unwrap();
+    let session = write_session(tmp.path(), 4);
+    let rec = tmp.path().join("rec");
+    let _player = Proc::start(
+        "data-player",
+        &d,
+        &[
+            "--name",
+            "/pst",
+            "--dir",
+            session.to_str().unwrap(),
+            "--autoplay",
+            "false",
+        ],
+    );
+    wait_for_port(&d, "/pst/rpc:i", WATCHDOG);
+    let dom = Domain::named(&d).unwrap();
+    let node = dom.node("cloud-writer").unwrap();
+    let clouds =
+        iolite_ports::PublisherBuilder::<Cloud>::new(&node, PortName::new("/tc/cloud:o").unwrap())
+            .initial_len(64)
+            .create()
+            .unwrap();
+    let mut recorder = Proc::start(
+        "data-recorder",
+        &d,
+        &[
+            "--name",
+            "/rsc",
+            "--dir",
+            rec.to_str().unwrap(),
+            "--port",
+            "/pst/stereo:o",
+            "--port",
+            "/tc/cloud:o",
+        ],
+    );
+    wait_for_port(&d, "/rsc/rpc", WATCHDOG);
+    eventually("the recorder to open both ports", WATCHDOG, || {
+        rpc(&d, "/rsc/rpc", &["status"])
+            .matches("recording")
+            .count()
+            == 2
+    });
+    std::thread::sleep(Duration::from_millis(100));
+    assert_eq!(rpc(&d, "/pst/rpc:i", &["play"]), "[ok]");
+    eventually("the playback to end", WATCHDOG, || {
+        rpc(&d, "/pst/rpc:i", &["getStatus"]) == "stopped"
+    });
+    let cloud_points = |k: usize| -> Vec<PointXyzRgb> {
+        (0..40)
+            .map(|i| PointXyzRgb {
+                x: -0.3 + 0.001 * i as f32,
+                y: 0.01 * k as f32,
+                z: 0.05,
+                r: i as u8,
+                g: 100,
+                b: 200,
+                pad: 0,
+            })
+            .collect()
+    };
+    for k in 0..2 {
+        let mut header = CloudHeader {
+            envelope: iolite_ports::Envelope {
+                seq: 10 + k as u64,
+                stamp: 1_700_000_001.0 + k as f64,
+            },
+            ..Default::default()
+        };
+        header.view.rotation = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        (
+            header.view.fx,
+            header.view.fy,
+            header.view.cx,
+            header.view.cy,
+        ) = (257.3, 257.3, 160.0, 120.0);
+        (header.view.width, header.view.height) = (320, 240);
+        clouds.publish(header, &cloud_points(k)).unwrap();
+    }
+    let mut status = String::new();
+    let start = std::time::Instant::now();
+    while !(status.contains("/pst/stereo:o recording 4 0")
+        && status.contains("/tc/cloud:o recording 2 0"))
+    {
+        assert!(
+            start.elapsed() < WATCHDOG,
+            "not everything was recorded: {status}"
+        );
+        std::thread::sleep(Duration::from_millis(25));
+        status = rpc(&d, "/rsc/rpc", &["status"]);
+    }
+    assert!(
+        recorder
+            .terminate(WATCHDOG)
+            .expect("the recorder stops")
+            .success()
+    );
+
+    // The stereo port is four parts data-player pairs again: the same frames come out.
+    let stereo_dir = rec.join("pst_stereo_o");
+    let parts = Recording::open(&stereo_dir).unwrap();
+    let names: Vec<&str> = parts.parts.iter().map(|p| p.name.as_str()).collect();
+    assert_eq!(names, ["head", "left", "right", "torso"]);
+    let d2 = domain("recsc2");
+    let _again = Proc::start(
+        "data-player",
+        &d2,
+        &[
+            "--name",
+            "/pst2",
+            "--dir",
+            stereo_dir.to_str().unwrap(),
+            "--autoplay",
+            "false",
+        ],
+    );
+    wait_for_port(&d2, "/pst2/rpc:i", WATCHDOG);
+    let (env, h, payload) = first_stereo_frame(&d2, "/pst2");
+    let i = env.seq as usize;
+    let t = 1_700_000_000.0 + i as f64 / 30.0;
+    assert!((h.left.stamp - (t + 0.001)).abs() < 1e-6);
+    assert!((h.right.stamp - (t + 0.003)).abs() < 1e-6);
+    assert_eq!(h.head, head(i));
+    assert_eq!(h.torso, [0.0, 1.0, 2.0 * i as f64]);
+    let (l, r) = payload.split_at(h.left.byte_len());
+    assert_eq!(l, frame(i, 0).data.as_slice());
+    assert_eq!(r, frame(i, 1).data.as_slice());
+
+    // Clouds are PLY files with their camera in a comment.
+    let cloud_part = iolite_recording::Part::load(rec.join("tc_cloud_o"), "tc_cloud_o").unwrap();
+    assert_eq!(cloud_part.kind(), PartKind::Cloud);
+    assert_eq!(cloud_part.len(), 2);
+    for k in 0..2 {
+        let path = cloud_part.file_path(k).unwrap();
+        let read = iolite_superquadric::read_cloud_file(&path).unwrap();
+        let want = cloud_points(k);
+        assert_eq!(read.points.len(), want.len());
+        for (p, w) in read.points.iter().zip(&want) {
+            assert!((p.x - f64::from(w.x)).abs() < 1e-7 && (p.y - f64::from(w.y)).abs() < 1e-7);
+        }
+        let text = String::from_utf8_lossy(&std::fs::read(&path).unwrap()[..400]).into_owned();
+        assert!(text.contains("comment iolite camera_view"), "{text}");
+        assert!(text.contains("257.3 257.3 160 120 320 240"), "{text}");
+    }
+    assert_eq!(cloud_part.entries[1].seq, 11);
+    drop((clouds, node));
 }

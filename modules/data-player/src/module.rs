@@ -89,6 +89,8 @@ enum Output {
     Image(Publisher<Image>),
     Joints(Publisher<Joints>, Vec<Vec<f64>>),
     Bottle(Publisher<BottleText>),
+    /// A part the player does not replay (point clouds), kept so the others still play.
+    Skipped,
 }
 
 /// A decoded frame: its entry index and pixels.
@@ -251,6 +253,14 @@ fn open_output(ctx: &Context, part: &Part) -> Result<Output, PlayerError> {
             Some(values) => Output::Joints(ctx.open_publisher::<Joints>(name)?, values),
             None => Output::Bottle(ctx.open_publisher::<BottleText>(name)?),
         },
+        PartKind::Cloud => {
+            log::warn!(
+                "part {} holds point clouds, which are not replayed: open its PLY files \
+                 (MeshLab, CloudCompare) or `iolite export-mcap` the folder",
+                part.name
+            );
+            Output::Skipped
+        }
         other => {
             return Err(PlayerError::Setting(format!(
                 "part {} has type {other}, which the player cannot replay",
@@ -339,6 +349,7 @@ fn send_entry(
             let text = p.entries[entry].bottle().unwrap_or_default();
             publisher.publish(BottleHeader { envelope: env }, text.as_bytes())?;
         }
+        Output::Skipped => return Ok(()),
     }
     stats.sent += 1;
     Ok(())

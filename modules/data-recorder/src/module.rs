@@ -4,8 +4,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use iolite_ports::{
-    Blobs, Bottle, BottleText, Context, Flow, Image, Joints, Message, MessageKind, Module,
-    ModuleError, PixelFormat, PortRole, Received, Reply, Subscriber, Value, blobs_bottle,
+    Blobs, Bottle, BottleText, Cloud, Context, Flow, Image, ImageInfo, Joints, Message,
+    MessageKind, Module, ModuleError, PixelFormat, PortRole, Received, Reply, Stereo, Subscriber,
+    Value, blobs_bottle,
 };
 use iolite_recording::{Frame, ImageFileFormat, PartKind, PartWriter, RecordingWriter};
 use serde::{Deserialize, Deserializer, Serialize};
@@ -75,13 +76,60 @@ enum Input {
     Joints(Subscriber<Joints>),
     Bottle(Subscriber<BottleText>),
     Blobs(Subscriber<Blobs>),
+    Cloud(Subscriber<Cloud>),
+    Stereo(Subscriber<Stereo>),
 }
+
+/// Where a port is written: one part, or for a stereo port the four parts `data-player`
+/// pairs back into stereo frames (`left`, `right`, `head`, `torso` under the port's folder).
+enum Sink {
+    One(PartWriter),
+    Stereo(Box<[PartWriter; 4]>),
+}
+
+impl Sink {
+    fn messages_written(&self) -> u64 {
+        match self {
+            Self::One(w) => w.messages_written(),
+            Self::Stereo(w) => w[0].messages_written(),
+        }
+    }
+
+    fn dir(&self) -> &std::path::Path {
+        match self {
+            Self::One(w) => w.dir(),
+            Self::Stereo(w) => w[0].dir().parent().unwrap_or(w[0].dir()),
+        }
+    }
+
+    fn finish(self) -> Result<(), iolite_recording::WriteError> {
+        match self {
+            Self::One(w) => w.finish(),
+            Self::Stereo(w) => {
+                let [l, r, h, t] = *w;
+                l.finish()?;
+                r.finish()?;
+                h.finish()?;
+                t.finish()
+            }
+        }
+    }
+}
+
+/// The ports `data-player` gives the parts of a recorded stereo port (its defaults), so the
+/// folder replays as stereo frames unchanged.
+const STEREO_PARTS: [(&str, &str); 4] = [
+    ("left", "/icub/camcalib/left/out"),
+    ("right", "/icub/camcalib/right/out"),
+    ("head", "/icub/head/state:o"),
+    ("torso", "/icub/torso/state:o"),
+];
 
 /// One port being recorded.
 struct Track {
     port: String,
     part: String,
-    open: Option<(Input, PartWriter)>,
+    open: Option<(Input, Sink)>,
     last_seq: Option<u64>,
     dropped: u64,
 }
@@ -136,11 +184,35 @@ impl RecorderModule {
                 Input::Blobs(ctx.subscriber::<Blobs>(port)?.depth(DEPTH).create()?),
                 PartKind::Bottle,
             ),
-            PortRole::Stream(k) => {
-                return Err(RecorderError::Unsupported {
-                    port: port.into(),
-                    kind: k.name(),
-                });
+            PortRole::Stream(MessageKind::Cloud) => (
+                Input::Cloud(ctx.subscriber::<Cloud>(port)?.depth(DEPTH).create()?),
+                PartKind::Cloud,
+            ),
+            PortRole::Stream(MessageKind::Stereo) => {
+                let input = Input::Stereo(ctx.subscriber::<Stereo>(port)?.depth(DEPTH).create()?);
+                let image = PartKind::Image {
+                    format: self.image_format,
+                };
+                let mut writers = Vec::new();
+                for (name, source) in STEREO_PARTS {
+                    let kind = if writers.len() < 2 {
+                        image
+                    } else {
+                        PartKind::Bottle
+                    };
+                    let part = format!("{}/{name}", track.part);
+                    writers.push(self.writer.create_part(&part, source, kind)?);
+                }
+                let writers: [PartWriter; 4] = writers
+                    .try_into()
+                    .map_err(|_| RecorderError::Setting("four stereo parts".into()))?;
+                let sink = Sink::Stereo(Box::new(writers));
+                log::info!(
+                    "recording {port} into {} (left, right, head, torso)",
+                    sink.dir().display()
+                );
+                self.tracks[i].open = Some((input, sink));
+                return Ok(());
             }
             PortRole::Rpc => {
                 return Err(RecorderError::Unsupported {
@@ -157,7 +229,7 @@ impl RecorderModule {
         };
         let writer = self.writer.create_part(&track.part, port, kind)?;
         log::info!("recording {port} into {}", writer.dir().display());
-        self.tracks[i].open = Some((input, writer));
+        self.tracks[i].open = Some((input, Sink::One(writer)));
         Ok(())
     }
 
@@ -172,33 +244,45 @@ impl RecorderModule {
 }
 
 fn drain_track(track: &mut Track) -> Result<usize, RecorderError> {
-    let Some((input, writer)) = track.open.as_mut() else {
+    let Some((input, sink)) = track.open.as_mut() else {
         return Ok(0);
     };
     let mut n = 0;
     loop {
-        let seq = match input {
-            Input::Image(s) => write_one(s, writer, |m, w, seq, t| {
-                match to_frame(m) {
-                    Ok(frame) => Ok(w.write_image(seq, t, &frame)?),
-                    Err(why) => {
-                        // Not storable: skip it (counted by the log), keep recording the rest.
-                        log::error!("{}: message {seq} not recorded: {why}", w.port());
-                        Ok(())
+        let seq = match (&mut *input, &mut *sink) {
+            (Input::Stereo(s), Sink::Stereo(w)) => write_stereo(s, w)?,
+            (_, Sink::Stereo(_)) | (Input::Stereo(_), _) => None,
+            (input, Sink::One(writer)) => match input {
+                Input::Image(s) => write_one(s, writer, |m, w, seq, t| {
+                    match to_frame(m) {
+                        Ok(frame) => Ok(w.write_image(seq, t, &frame)?),
+                        Err(why) => {
+                            // Not storable: skip it (counted by the log), keep recording the rest.
+                            log::error!("{}: message {seq} not recorded: {why}", w.port());
+                            Ok(())
+                        }
                     }
-                }
-            })?,
-            Input::Joints(s) => write_one(s, writer, |m, w, seq, t| {
-                let b: Bottle = m.payload().iter().map(|v| Value::Float(*v)).collect();
-                Ok(w.write_bottle(seq, t, &b.to_string())?)
-            })?,
-            Input::Bottle(s) => write_one(s, writer, |m, w, seq, t| {
-                let text = String::from_utf8_lossy(m.payload());
-                Ok(w.write_bottle(seq, t, text.trim())?)
-            })?,
-            Input::Blobs(s) => write_one(s, writer, |m, w, seq, t| {
-                Ok(w.write_bottle(seq, t, &blobs_bottle(m.payload()).to_string())?)
-            })?,
+                })?,
+                Input::Joints(s) => write_one(s, writer, |m, w, seq, t| {
+                    let b: Bottle = m.payload().iter().map(|v| Value::Float(*v)).collect();
+                    Ok(w.write_bottle(seq, t, &b.to_string())?)
+                })?,
+                Input::Bottle(s) => write_one(s, writer, |m, w, seq, t| {
+                    let text = String::from_utf8_lossy(m.payload());
+                    Ok(w.write_bottle(seq, t, text.trim())?)
+                })?,
+                Input::Blobs(s) => write_one(s, writer, |m, w, seq, t| {
+                    Ok(w.write_bottle(seq, t, &blobs_bottle(m.payload()).to_string())?)
+                })?,
+                Input::Cloud(s) => write_one(s, writer, |m, w, seq, t| {
+                    let points = m
+                        .payload()
+                        .iter()
+                        .map(|p| ([p.x, p.y, p.z], [p.r, p.g, p.b]));
+                    Ok(w.write_cloud(seq, t, &cloud_comments(m.header()), points)?)
+                })?,
+                Input::Stereo(_) => None,
+            },
         };
         let Some(seq) = seq else { break };
         if let Some(last) = track.last_seq
@@ -233,9 +317,81 @@ fn write_one<M: Message>(
     Ok(Some(env.seq))
 }
 
+/// The PLY header comments of a recorded cloud: its camera view (pose and intrinsics), so
+/// its points can be projected back into the image they came from.
+fn cloud_comments(h: &iolite_ports::CloudHeader) -> Vec<String> {
+    if !h.view.is_known() {
+        return Vec::new();
+    }
+    let v = &h.view;
+    let numbers: Vec<String> = v
+        .rotation
+        .iter()
+        .chain(&v.translation)
+        .chain(&[v.fx, v.fy, v.cx, v.cy])
+        .map(f64::to_string)
+        .collect();
+    vec![format!(
+        "iolite camera_view rotation(9) translation(3) fx fy cx cy width height: {} {} {}",
+        numbers.join(" "),
+        v.width,
+        v.height
+    )]
+}
+
+/// Writes the next queued stereo frame, if any, into its four parts: the images with their
+/// own capture stamps, the encoders with theirs, all under the frame's sequence number.
+fn write_stereo(
+    sub: &Subscriber<Stereo>,
+    w: &mut [PartWriter; 4],
+) -> Result<Option<u64>, RecorderError> {
+    let Some(m) = sub.try_receive()? else {
+        return Ok(None);
+    };
+    let h = *m.header();
+    let seq = h.envelope.seq;
+    let (left_len, right_len) = (h.left.byte_len(), h.right.byte_len());
+    let payload = m.payload();
+    if left_len + right_len > payload.len() {
+        log::error!(
+            "{}: stereo frame {seq} not recorded: its images overrun the payload",
+            w[0].port()
+        );
+        return Ok(Some(seq));
+    }
+    let frames = [
+        image_frame(&h.left, &payload[..left_len]),
+        image_frame(&h.right, &payload[left_len..left_len + right_len]),
+    ];
+    let [left, right] = match frames {
+        [Ok(l), Ok(r)] => [l, r],
+        [Err(why), _] | [_, Err(why)] => {
+            log::error!("{}: stereo frame {seq} not recorded: {why}", w[0].port());
+            return Ok(Some(seq));
+        }
+    };
+    let s = seq as i64;
+    let numbers = |v: &[f64]| {
+        v.iter()
+            .map(|x| Value::Float(*x))
+            .collect::<Bottle>()
+            .to_string()
+    };
+    w[0].write_image(s, h.left.stamp, &left)?;
+    w[1].write_image(s, h.right.stamp, &right)?;
+    w[2].write_bottle(s, h.head_stamp, &numbers(&h.head))?;
+    w[3].write_bottle(s, h.torso_stamp, &numbers(&h.torso))?;
+    Ok(Some(seq))
+}
+
 fn to_frame(m: &Received<Image>) -> Result<Frame, String> {
-    let info = m.header().info();
-    if !info.is_consistent(m.payload().len()) {
+    image_frame(&m.header().info(), m.payload())
+}
+
+/// The frame of an image of geometry `info` stored in `payload` (rows of `row_bytes`).
+fn image_frame(info: &ImageInfo, payload: &[u8]) -> Result<Frame, String> {
+    let info = *info;
+    if !info.is_consistent(payload.len()) {
         return Err(format!("inconsistent image header {info:?}"));
     }
     let format = match info.pixel_format() {
@@ -244,8 +400,7 @@ fn to_frame(m: &Received<Image>) -> Result<Frame, String> {
         _ => return Err("float images cannot be stored as ppm/png".into()),
     };
     let row = info.width as usize * format.channels();
-    let data: Vec<u8> = m
-        .payload()
+    let data: Vec<u8> = payload
         .chunks(info.row_bytes as usize)
         .take(info.height as usize)
         .flat_map(|r| &r[..row])
