@@ -16,6 +16,7 @@ mod mcap_export;
 mod memory;
 mod ports_publish_subscribe;
 mod python_mask_publisher;
+mod python_ports;
 mod reachability;
 mod real_icub_pair;
 mod record_and_replay;

@@ -24,7 +24,8 @@ pub const PORTS: [&str; 5] = [
     "/t/notes:o",
 ];
 
-fn frame(i: usize, eye: u8) -> Frame {
+/// The recorded image of frame `i` of [`write_session`], eye 0 (left) or 1.
+pub fn frame(i: usize, eye: u8) -> Frame {
     let data = (0..(W * H * 3) as usize)
         .map(|k| ((k * 7 + i * 13 + eye as usize * 101) % 251) as u8)
         .collect();

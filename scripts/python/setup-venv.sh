@@ -16,5 +16,7 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
     -r "$here/requirements.txt"
+# The iolite_ports package of this folder (reinstalled each time, so it is the checkout's).
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps "$here"
 # Fail here, not in a test, if the bindings cannot be loaded.
-"$venv/bin/python" -c 'import sys, iceoryx2, numpy, idyntree.bindings, icub_models; print("iceoryx2, iDynTree and icub-models ready in", sys.prefix)'
+"$venv/bin/python" -c 'import sys, iceoryx2, numpy, idyntree.bindings, icub_models, iolite_ports; print("iceoryx2, iolite_ports, iDynTree and icub-models ready in", sys.prefix)'
