@@ -54,6 +54,15 @@ fn envelope(seq: u64) -> Envelope {
     }
 }
 
+/// A message that crossed: its envelope, the payload sent, the payload received and the
+/// header received.
+type Crossed<M> = (
+    Envelope,
+    Vec<<M as Message>::Element>,
+    Vec<<M as Message>::Element>,
+    <M as Message>::Header,
+);
+
 /// Publishes `make(seq)` with growing `seq` every 20 ms until `sub` receives a message with
 /// the envelope just sent; returns that envelope, the payload sent and the payload received.
 fn send_until_received<M: Message>(
@@ -61,7 +70,7 @@ fn send_until_received<M: Message>(
     sub: &Subscriber<M>,
     first_seq: u64,
     make: impl Fn(u64) -> (M::Header, Vec<M::Element>),
-) -> (Envelope, Vec<M::Element>, Vec<M::Element>, M::Header) {
+) -> Crossed<M> {
     let start = Instant::now();
     let mut seq = first_seq;
     loop {
