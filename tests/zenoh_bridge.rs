@@ -38,6 +38,14 @@ fn bridge(d: &str, dir: &Path, name: &str, settings: &str) -> Proc {
     p
 }
 
+/// The memory module as `name` in `d` (host A's module with an RPC port), up and serving.
+fn memory(d: &str, dir: &Path, name: &str) -> Proc {
+    let db = dir.join(format!("{}.ron", name.trim_start_matches('/')));
+    let p = Proc::start("memory", d, &["--name", name, "--db", db.to_str().unwrap()]);
+    wait_for_port(d, &format!("{name}/rpc"), WATCHDOG);
+    p
+}
+
 fn picture(w: u32, h: u32, seed: u32) -> Vec<u8> {
     (0..w * h * 3)
         .map(|i| {
@@ -113,13 +121,7 @@ fn streams_and_rpc_cross_two_bridges_unchanged() {
     let (da, db) = (domain("zba"), domain("zbb"));
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
-    let memory_db = tmp.path().join("memory.ron");
-    let _memory = Proc::start(
-        "memory",
-        &da,
-        &["--name", "/ztmem", "--db", memory_db.to_str().unwrap()],
-    );
-    wait_for_port(&da, "/ztmem/rpc", WATCHDOG);
+    let _memory = memory(&da, tmp.path(), "/ztmem");
     let _a = bridge(
         &da,
         tmp.path(),
@@ -271,13 +273,7 @@ fn bridges_killed_and_restarted_reconnect_and_a_lost_peer_is_reported() {
     let (da, db) = (domain("zka"), domain("zkb"));
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
-    let memory_db = tmp.path().join("memory.ron");
-    let _memory = Proc::start(
-        "memory",
-        &da,
-        &["--name", "/zkmem", "--db", memory_db.to_str().unwrap()],
-    );
-    wait_for_port(&da, "/zkmem/rpc", WATCHDOG);
+    let _memory = memory(&da, tmp.path(), "/zkmem");
     let settings_a = format!(
         r#"(listen: ["tcp/127.0.0.1:{port}"], key_prefix: "zt2", export: ["/zk/cam:o"],
             rpc_export: ["/zkmem/rpc"])"#
@@ -421,13 +417,7 @@ fn a_bridge_on_another_network_namespace_carries_streams_and_rpc_over_veth() {
     let (da, db) = (domain("zna"), domain("znb"));
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
-    let memory_db = tmp.path().join("memory.ron");
-    let _memory = Proc::start(
-        "memory",
-        &da,
-        &["--name", "/znmem", "--db", memory_db.to_str().unwrap()],
-    );
-    wait_for_port(&da, "/znmem/rpc", WATCHDOG);
+    let _memory = memory(&da, tmp.path(), "/znmem");
     // Host A listens on its veth address only: host B reaches it across the link.
     let _a = bridge(
         &da,

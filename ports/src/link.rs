@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use crate::{Bottle, Context, Domain, ModuleName, Value};
+use crate::{Bottle, Context, Domain, ModuleName, Value, ack};
 
 /// How often a link retries what failed (connecting, registering).
 pub const RETRY: Duration = Duration::from_secs(1);
@@ -165,4 +165,17 @@ pub fn describe(link: &Link) -> Value {
 pub fn context(domain: &Domain, module: &str, label: &str) -> Result<Context, String> {
     let name = ModuleName::new(&format!("{module}/{label}")).map_err(|e| e.to_string())?;
     Context::new(name, domain.clone()).map_err(|e| e.to_string())
+}
+
+/// A bridge's `status` reply: `[ack] ((link state messages [problem]) ...)`.
+pub fn status_reply(links: &[Link]) -> Bottle {
+    ack([Value::List(links.iter().map(describe).collect())])
+}
+
+/// Why a bridge must stop: the first of its links whose thread ended (it gave up).
+pub fn stopped(links: &[Link]) -> Option<String> {
+    links
+        .iter()
+        .find(|l| l.finished())
+        .map(|l| format!("{} stopped", l.label))
 }

@@ -307,16 +307,22 @@ impl PartWriter {
         Ok(())
     }
 
+    /// [`WriteError::WrongKind`] unless the part is of `kind`.
+    fn check_kind(&self, kind: PartKind, what: &'static str) -> Result<(), WriteError> {
+        if self.kind == kind {
+            return Ok(());
+        }
+        Err(WriteError::WrongKind {
+            dir: self.dir.clone(),
+            kind: self.kind,
+            what,
+        })
+    }
+
     /// Appends a Bottle message, `text` being the Bottle in YARP text form (a line break in
     /// it is an error). The stamp is written with 6 decimals.
     pub fn write_bottle(&mut self, seq: i64, stamp: f64, text: &str) -> Result<(), WriteError> {
-        if self.kind != PartKind::Bottle {
-            return Err(WriteError::WrongKind {
-                dir: self.dir.clone(),
-                kind: self.kind,
-                what: "a bottle",
-            });
-        }
+        self.check_kind(PartKind::Bottle, "a bottle")?;
         self.check_stamp(seq, stamp)?;
         if text.contains(['\n', '\r']) {
             return Err(WriteError::LineBreak {
@@ -385,13 +391,7 @@ impl PartWriter {
         comments: &[String],
         points: impl ExactSizeIterator<Item = ([f32; 3], [u8; 3])>,
     ) -> Result<(), WriteError> {
-        if self.kind != PartKind::Cloud {
-            return Err(WriteError::WrongKind {
-                dir: self.dir.clone(),
-                kind: self.kind,
-                what: "a point cloud",
-            });
-        }
+        self.check_kind(PartKind::Cloud, "a point cloud")?;
         self.check_stamp(seq, stamp)?;
         let file = format!("{:08}.ply", self.images);
         let path = self.dir.join(&file);

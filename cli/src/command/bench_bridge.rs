@@ -659,6 +659,43 @@ fn codec_cost(case: &Case, (header, pixels): &(StereoHeader, Vec<u8>)) -> (f64, 
     )
 }
 
+/// The table rows (printed unless `--json`) and JSON objects of a baseline, one per size;
+/// `overhead` is its bytes per frame beyond the pixels.
+fn baseline_rows(
+    label: &str,
+    overhead: u32,
+    results: &[Measured],
+    args: &BenchBridgeArgs,
+) -> Vec<serde_json::Value> {
+    let q = |m: &Measured, p: f64| nearest_rank(&sorted(&m.latency_us), p);
+    SIZES
+        .iter()
+        .zip(results)
+        .map(|(&(w, h), m)| {
+            let max = sorted(&m.latency_us).last().copied().unwrap_or(f64::NAN);
+            if !args.json {
+                println!(
+                    "{:<9} {:<12} {:>11} {:>9.0} {:>9.0} {:>9.0} {:>8.1} {:>10} {:>10} {:>5}",
+                    format!("{w}x{h}"),
+                    label,
+                    2 * w * h * 3 + overhead,
+                    q(m, 0.5),
+                    q(m, 0.99),
+                    max,
+                    m.flood_fps,
+                    "-",
+                    "-",
+                    m.lost
+                );
+            }
+            json!({
+                "size": format!("{w}x{h}"), "p50_us": q(m, 0.5), "p99_us": q(m, 0.99),
+                "max_us": max, "flood_fps": m.flood_fps, "lost": m.lost,
+            })
+        })
+        .collect()
+}
+
 fn report(
     cases: &[Case],
     bridged: &[Measured],
@@ -715,52 +752,8 @@ fn report(
             "encode_us": enc, "decode_us": dec, "lost": m.lost,
         }));
     }
-    let mut alone_rows = Vec::new();
-    for (&(w, h), m) in SIZES.iter().zip(alone) {
-        let max = sorted(&m.latency_us).last().copied().unwrap_or(f64::NAN);
-        if !args.json {
-            println!(
-                "{:<9} {:<12} {:>11} {:>9.0} {:>9.0} {:>9.0} {:>8.1} {:>10} {:>10} {:>5}",
-                format!("{w}x{h}"),
-                "zenoh alone",
-                2 * w * h * 3 + 168,
-                q(m, 0.5),
-                q(m, 0.99),
-                max,
-                m.flood_fps,
-                "-",
-                "-",
-                m.lost
-            );
-        }
-        alone_rows.push(json!({
-            "size": format!("{w}x{h}"), "p50_us": q(m, 0.5), "p99_us": q(m, 0.99),
-            "max_us": max, "flood_fps": m.flood_fps, "lost": m.lost,
-        }));
-    }
-    let mut tcp_rows = Vec::new();
-    for (&(w, h), m) in SIZES.iter().zip(tcp) {
-        let max = sorted(&m.latency_us).last().copied().unwrap_or(f64::NAN);
-        if !args.json {
-            println!(
-                "{:<9} {:<12} {:>11} {:>9.0} {:>9.0} {:>9.0} {:>8.1} {:>10} {:>10} {:>5}",
-                format!("{w}x{h}"),
-                "tcp copy",
-                2 * w * h * 3 + 32,
-                q(m, 0.5),
-                q(m, 0.99),
-                max,
-                m.flood_fps,
-                "-",
-                "-",
-                m.lost
-            );
-        }
-        tcp_rows.push(json!({
-            "size": format!("{w}x{h}"), "p50_us": q(m, 0.5), "p99_us": q(m, 0.99),
-            "max_us": max, "flood_fps": m.flood_fps, "lost": m.lost,
-        }));
-    }
+    let alone_rows = baseline_rows("zenoh alone", 168, alone, args);
+    let tcp_rows = baseline_rows("tcp copy", 32, tcp, args);
     let main = cases
         .iter()
         .position(|c| c.width == 640 && c.codec == "none")

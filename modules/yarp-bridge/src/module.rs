@@ -23,7 +23,7 @@ use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, ack
 use iolite_yarp::{NameServer, YarpVersion};
 use serde::{Deserialize, Serialize};
 
-use iolite_ports::link::{Link, LinkHandle, describe};
+use iolite_ports::link::{Link, LinkHandle, status_reply, stopped};
 
 use crate::links::{self, LinkEnv};
 use crate::motion::{MotionSettings, Mover};
@@ -151,19 +151,15 @@ impl Module for BridgeModule {
     }
 
     fn update(&mut self, _ctx: &Context) -> Result<Flow, ModuleError> {
-        for l in &self.links {
-            if l.finished() {
-                return Err(ModuleError::from(format!("{} stopped", l.label)));
-            }
+        match stopped(&self.links) {
+            Some(why) => Err(ModuleError::from(why)),
+            None => Ok(Flow::Continue),
         }
-        Ok(Flow::Continue)
     }
 
     fn respond(&mut self, _ctx: &Context, cmd: &Bottle) -> Reply {
         match cmd.command().as_deref() {
-            Some("status") => Reply::Send(ack([Value::List(
-                self.links.iter().map(describe).collect(),
-            )])),
+            Some("status") => Reply::Send(status_reply(&self.links)),
             Some("move_arm" | "move") => {
                 Reply::Send(self.move_command(cmd).unwrap_or_else(|e| nack(&e)))
             }

@@ -18,8 +18,8 @@
 
 use std::time::Duration;
 
-use iolite_ports::link::{Link, LinkHandle, describe};
-use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply, Value, ack};
+use iolite_ports::link::{Link, LinkHandle, status_reply, stopped};
+use iolite_ports::{Bottle, Context, Flow, Module, ModuleError, Reply};
 use zenoh::Wait;
 
 use crate::links::{self, BridgeEnv};
@@ -130,17 +130,15 @@ impl Module for ZenohBridgeModule {
     }
 
     fn update(&mut self, _ctx: &Context) -> Result<Flow, ModuleError> {
-        if let Some(l) = self.links.iter().find(|l| l.finished()) {
-            return Err(ModuleError::from(format!("{} stopped", l.label)));
+        match stopped(&self.links) {
+            Some(why) => Err(ModuleError::from(why)),
+            None => Ok(Flow::Continue),
         }
-        Ok(Flow::Continue)
     }
 
     fn respond(&mut self, _ctx: &Context, cmd: &Bottle) -> Reply {
         match cmd.command().as_deref() {
-            Some("status") => Reply::Send(ack([Value::List(
-                self.links.iter().map(describe).collect(),
-            )])),
+            Some("status") => Reply::Send(status_reply(&self.links)),
             _ => Reply::Unknown,
         }
     }
