@@ -15,7 +15,7 @@ use iolite_ports::{
 
 use iceoryx2::prelude::{Node, ipc};
 
-use crate::util::{Proc, domain, eventually, rpc, wait_for_port};
+use crate::util::{Proc, domain, eventually, repo, rpc, simulate, wait_for_port};
 
 const WATCHDOG: Duration = Duration::from_secs(60);
 
@@ -454,4 +454,98 @@ fn a_bridge_on_another_network_namespace_carries_streams_and_rpc_over_veth() {
     );
     assert!(rpc(&da, "/znmem/rpc", &["[get] ((id 0))"]).contains("ball"));
     drop((cam, cam_b, node_a, node_b));
+}
+
+/// `text` with `from` replaced by `to`; panics when `from` is not there (the shipped file
+/// changed under the test).
+fn edited(text: &str, from: &str, to: &str) -> String {
+    assert!(text.contains(from), "{from:?} is not in the shipped file");
+    text.replace(from, to)
+}
+
+#[test]
+fn the_two_host_application_files_run_sfm_on_the_laptop_from_the_robot_pcs_frames() {
+    let (da, db) = (domain("zapa"), domain("zapb"));
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    simulate(&dir.join("session"), 4);
+    let repo = repo();
+    let read = |p: &str| std::fs::read_to_string(repo.join(p)).unwrap();
+    let port = free_port();
+    // The shipped settings and applications, with loopback endpoints and a key prefix of
+    // the test's own.
+    let robot = edited(
+        &read("scripts/settings/zenoh-bridge-robot.ron"),
+        r#"listen: ["tcp/0.0.0.0:7447"],"#,
+        &format!(r#"listen: ["tcp/127.0.0.1:{port}"], key_prefix: "zt4","#),
+    );
+    let laptop = edited(
+        &read("scripts/settings/zenoh-bridge-laptop.ron"),
+        r#"connect: ["tcp/10.0.0.1:7447"],"#,
+        &format!(r#"connect: ["tcp/127.0.0.1:{port}"], key_prefix: "zt4","#),
+    );
+    std::fs::write(dir.join("robot.ron"), robot).unwrap();
+    std::fs::write(dir.join("laptop.ron"), laptop).unwrap();
+    let apps = [
+        ("robot-pc", "zenoh-bridge-robot.ron", "robot.ron", &da),
+        ("laptop", "zenoh-bridge-laptop.ron", "laptop.ron", &db),
+    ];
+    let mut running = Vec::new();
+    for (side, shipped, ours, d) in apps {
+        let app = edited(
+            &read(&format!("scripts/apps/iol-grasping-{side}.ron")),
+            &format!("scripts/settings/{shipped}"),
+            ours,
+        );
+        let file = format!("{side}.app.ron");
+        std::fs::write(dir.join(&file), app).unwrap();
+        let mut command = std::process::Command::new(crate::util::bin("iolite"));
+        command
+            .current_dir(dir)
+            .args(["run", &file, "--startup-timeout", "60"])
+            .env("IOLITE_DOMAIN", &**d)
+            .stderr(std::process::Stdio::null());
+        running.push(Proc::spawn(command));
+    }
+    // The laptop's sfm turns the robot PC's replayed frames into clouds: the recorded
+    // envelope of the left image, unchanged.
+    let dom_b = Domain::named(&db).unwrap();
+    let node = dom_b.node("two-host-test").unwrap();
+    let clouds = SubscriberBuilder::<Cloud>::new(&node, PortName::new("/SFM/cloud:o").unwrap())
+        .create()
+        .unwrap();
+    let cloud = clouds
+        .receive(Some(Duration::from_secs(120)))
+        .unwrap()
+        .expect("a cloud from the laptop's sfm");
+    let rec = iolite_recording::Recording::open(dir.join("session")).unwrap();
+    let left = rec.part("left").expect("the recording's left part");
+    let env = cloud.envelope();
+    let entry = left
+        .entries
+        .iter()
+        .find(|e| e.seq == env.seq as i64)
+        .expect("the cloud's seq is a recorded frame's");
+    assert!(
+        (entry.stamp - env.stamp).abs() < 1e-6,
+        "{env:?} vs {}",
+        entry.stamp
+    );
+    assert!(
+        cloud.payload().len() > 1000,
+        "{} points",
+        cloud.payload().len()
+    );
+    // The robot PC's gaze controller and arm solver answer on the laptop under their names.
+    eventually(
+        "the laptop reaches the robot PC's RPC ports",
+        WATCHDOG,
+        || {
+            rpc(&db, "/iKinGazeCtrl/rpc", &["help"]).starts_with("[help]")
+                && rpc(&db, "/cartesianSolver/right_arm/rpc", &["help"]).starts_with("[help]")
+        },
+    );
+    assert!(rpc(&db, "/iolStateMachineHandler/human:rpc", &["help"]).starts_with("[help]"));
+    drop((cloud, clouds, node));
+    drop(running);
 }
