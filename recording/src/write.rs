@@ -361,21 +361,41 @@ impl PartWriter {
             ImageFileFormat::Jpg => frame.to_jpeg(),
         }
         .map_err(invalid)?;
-        let file = format!("{:08}.{}", self.images, format.extension(frame.format));
+        self.append_file(
+            seq,
+            stamp,
+            format.extension(frame.format),
+            Some(frame.format.pixel_code().to_owned()),
+            |f| f.write_all(&bytes),
+        )
+    }
+
+    /// Writes the next message file, `{index:08}.{extension}` with `write`, then its
+    /// `data.log` line.
+    fn append_file(
+        &mut self,
+        seq: i64,
+        stamp: f64,
+        extension: &str,
+        pixel_code: Option<String>,
+        write: impl FnOnce(&mut std::io::BufWriter<File>) -> std::io::Result<()>,
+    ) -> Result<(), WriteError> {
+        let file = format!("{:08}.{extension}", self.images);
         let path = self.dir.join(&file);
         // Overwriting is right here: the folder is ours, and a file of this index can only
         // be left over from a write that failed before its data.log line.
         File::create(&path)
-            .and_then(|mut f| f.write_all(&bytes).and_then(|()| f.flush()))
+            .map(std::io::BufWriter::new)
+            .and_then(|mut f| {
+                write(&mut f)?;
+                f.flush()
+            })
             .map_err(io_error(&path))?;
         self.append_line(&Entry {
             seq,
             stamp,
             extra_stamp: None,
-            payload: Payload::Image {
-                file,
-                pixel_code: Some(frame.format.pixel_code().to_owned()),
-            },
+            payload: Payload::Image { file, pixel_code },
         })?;
         self.images += 1;
         Ok(())
@@ -393,27 +413,9 @@ impl PartWriter {
     ) -> Result<(), WriteError> {
         self.check_kind(PartKind::Cloud, "a point cloud")?;
         self.check_stamp(seq, stamp)?;
-        let file = format!("{:08}.ply", self.images);
-        let path = self.dir.join(&file);
-        // As for images: a file of this index can only be left over from a failed write.
-        File::create(&path)
-            .map(std::io::BufWriter::new)
-            .and_then(|mut f| {
-                crate::ply::write_ply_with_comments(&mut f, comments, points)?;
-                f.flush()
-            })
-            .map_err(io_error(&path))?;
-        self.append_line(&Entry {
-            seq,
-            stamp,
-            extra_stamp: None,
-            payload: Payload::Image {
-                file,
-                pixel_code: None,
-            },
-        })?;
-        self.images += 1;
-        Ok(())
+        self.append_file(seq, stamp, "ply", None, |f| {
+            crate::ply::write_ply_with_comments(f, comments, points)
+        })
     }
 
     fn disconnect(&mut self) -> Result<(), WriteError> {

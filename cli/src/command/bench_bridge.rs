@@ -72,6 +72,11 @@ impl Case {
         format!("{}x{}", self.width, self.height)
     }
 
+    /// Whether the case's frames must come back bit for bit.
+    fn lossless(&self) -> bool {
+        !matches!(Compression::parse(self.codec), Ok(Compression::Jpeg(_)))
+    }
+
     fn port(&self) -> String {
         let codec = self.codec.split(':').next().unwrap_or(self.codec);
         format!("/bench/{}/{codec}:o", self.size())
@@ -394,7 +399,9 @@ fn measure_bridge(
                     "{}: the header or size changed across the bridges",
                     case.port()
                 );
-                if case.codec != "jpeg:90" {
+                // Every frame's pixels are checked but the throughput phase's, where the
+                // comparison would slow the reader it measures.
+                if env.seq & FLOOD == 0 && case.lossless() {
                     ensure!(
                         m.payload() == &pixels[..],
                         "{}: lossless frames changed across the bridges",
@@ -532,14 +539,13 @@ fn measure_zenoh(
             std::thread::sleep(wait);
         }
     }
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::scope(|scope| -> anyhow::Result<()> {
-        scope.spawn(|| {
+    let arrivals = std::thread::scope(|scope| -> anyhow::Result<Vec<f64>> {
+        let reader = scope.spawn(|| {
             let mut times = Vec::new();
             while let Ok(Some(_)) = next(Duration::from_secs(1)) {
                 times.push(stamp_now());
             }
-            let _ = tx.send(times);
+            times
         });
         let t1 = Instant::now();
         let mut k = 0;
@@ -547,9 +553,11 @@ fn measure_zenoh(
             send(FLOOD | k)?;
             k += 1;
         }
-        Ok(())
+        reader
+            .join()
+            .map_err(|_| anyhow::anyhow!("the zenoh reader thread panicked"))
     })?;
-    out.flood_fps = rate_of(&rx.recv().unwrap_or_default());
+    out.flood_fps = rate_of(&arrivals);
     drop((publisher, samples));
     let _ = a.close().wait();
     let _ = b.close().wait();

@@ -165,54 +165,53 @@ impl RecorderModule {
             return Ok(());
         };
         let port = track.port.as_str();
-        let (input, kind) = match info.role {
+        let image = PartKind::Image {
+            format: self.image_format,
+        };
+        let one = |kind| -> Result<Sink, RecorderError> {
+            Ok(Sink::One(self.writer.create_part(
+                &track.part,
+                port,
+                kind,
+            )?))
+        };
+        let (input, sink) = match info.role {
             PortRole::Stream(MessageKind::Image) => (
                 Input::Image(ctx.subscriber::<Image>(port)?.depth(DEPTH).create()?),
-                PartKind::Image {
-                    format: self.image_format,
-                },
+                one(image)?,
             ),
             PortRole::Stream(MessageKind::Joints) => (
                 Input::Joints(ctx.subscriber::<Joints>(port)?.depth(DEPTH).create()?),
-                PartKind::Bottle,
+                one(PartKind::Bottle)?,
             ),
             PortRole::Stream(MessageKind::Bottle) => (
                 Input::Bottle(ctx.subscriber::<BottleText>(port)?.depth(DEPTH).create()?),
-                PartKind::Bottle,
+                one(PartKind::Bottle)?,
             ),
             PortRole::Stream(MessageKind::Blobs) => (
                 Input::Blobs(ctx.subscriber::<Blobs>(port)?.depth(DEPTH).create()?),
-                PartKind::Bottle,
+                one(PartKind::Bottle)?,
             ),
             PortRole::Stream(MessageKind::Cloud) => (
                 Input::Cloud(ctx.subscriber::<Cloud>(port)?.depth(DEPTH).create()?),
-                PartKind::Cloud,
+                one(PartKind::Cloud)?,
             ),
             PortRole::Stream(MessageKind::Stereo) => {
-                let input = Input::Stereo(ctx.subscriber::<Stereo>(port)?.depth(DEPTH).create()?);
-                let image = PartKind::Image {
-                    format: self.image_format,
+                let part = |(name, source): (&str, &str), kind| {
+                    self.writer
+                        .create_part(&format!("{}/{name}", track.part), source, kind)
                 };
-                let mut writers = Vec::new();
-                for (name, source) in STEREO_PARTS {
-                    let kind = if writers.len() < 2 {
-                        image
-                    } else {
-                        PartKind::Bottle
-                    };
-                    let part = format!("{}/{name}", track.part);
-                    writers.push(self.writer.create_part(&part, source, kind)?);
-                }
-                let writers: [PartWriter; 4] = writers
-                    .try_into()
-                    .map_err(|_| RecorderError::Setting("four stereo parts".into()))?;
-                let sink = Sink::Stereo(Box::new(writers));
-                log::info!(
-                    "recording {port} into {} (left, right, head, torso)",
-                    sink.dir().display()
-                );
-                self.tracks[i].open = Some((input, sink));
-                return Ok(());
+                let [left, right, head, torso] = STEREO_PARTS;
+                let writers = [
+                    part(left, image)?,
+                    part(right, image)?,
+                    part(head, PartKind::Bottle)?,
+                    part(torso, PartKind::Bottle)?,
+                ];
+                (
+                    Input::Stereo(ctx.subscriber::<Stereo>(port)?.depth(DEPTH).create()?),
+                    Sink::Stereo(Box::new(writers)),
+                )
             }
             PortRole::Rpc => {
                 return Err(RecorderError::Unsupported {
@@ -227,9 +226,8 @@ impl RecorderModule {
                 });
             }
         };
-        let writer = self.writer.create_part(&track.part, port, kind)?;
-        log::info!("recording {port} into {}", writer.dir().display());
-        self.tracks[i].open = Some((input, Sink::One(writer)));
+        log::info!("recording {port} into {}", sink.dir().display());
+        self.tracks[i].open = Some((input, sink));
         Ok(())
     }
 
@@ -254,7 +252,7 @@ fn drain_track(track: &mut Track) -> Result<usize, RecorderError> {
             (_, Sink::Stereo(_)) | (Input::Stereo(_), _) => None,
             (input, Sink::One(writer)) => match input {
                 Input::Image(s) => write_one(s, writer, |m, w, seq, t| {
-                    match to_frame(m) {
+                    match image_frame(&m.header().info(), m.payload()) {
                         Ok(frame) => Ok(w.write_image(seq, t, &frame)?),
                         Err(why) => {
                             // Not storable: skip it (counted by the log), keep recording the rest.
@@ -264,8 +262,7 @@ fn drain_track(track: &mut Track) -> Result<usize, RecorderError> {
                     }
                 })?,
                 Input::Joints(s) => write_one(s, writer, |m, w, seq, t| {
-                    let b: Bottle = m.payload().iter().map(|v| Value::Float(*v)).collect();
-                    Ok(w.write_bottle(seq, t, &b.to_string())?)
+                    Ok(w.write_bottle(seq, t, &numbers_text(m.payload()))?)
                 })?,
                 Input::Bottle(s) => write_one(s, writer, |m, w, seq, t| {
                     let text = String::from_utf8_lossy(m.payload());
@@ -371,21 +368,20 @@ fn write_stereo(
         }
     };
     let s = seq as i64;
-    let numbers = |v: &[f64]| {
-        v.iter()
-            .map(|x| Value::Float(*x))
-            .collect::<Bottle>()
-            .to_string()
-    };
     w[0].write_image(s, h.left.stamp, &left)?;
     w[1].write_image(s, h.right.stamp, &right)?;
-    w[2].write_bottle(s, h.head_stamp, &numbers(&h.head))?;
-    w[3].write_bottle(s, h.torso_stamp, &numbers(&h.torso))?;
+    w[2].write_bottle(s, h.head_stamp, &numbers_text(&h.head))?;
+    w[3].write_bottle(s, h.torso_stamp, &numbers_text(&h.torso))?;
     Ok(Some(seq))
 }
 
-fn to_frame(m: &Received<Image>) -> Result<Frame, String> {
-    image_frame(&m.header().info(), m.payload())
+/// A Bottle of numbers (encoders, a joint state) in text form.
+fn numbers_text(values: &[f64]) -> String {
+    values
+        .iter()
+        .map(|v| Value::Float(*v))
+        .collect::<Bottle>()
+        .to_string()
 }
 
 /// The frame of an image of geometry `info` stored in `payload` (rows of `row_bytes`).

@@ -140,13 +140,15 @@ fn export_kind<M: Message>(env: &BridgeEnv, ctx: &Context, spec: &Export, link: 
                 continue;
             }
         };
-        let message = match spec.latest_only {
-            true => reader
+        // One that came while this one was read is newer still.
+        let message = if spec.latest_only {
+            reader
                 .try_receive_latest()
                 .ok()
                 .flatten()
-                .unwrap_or(message),
-            false => message,
+                .unwrap_or(message)
+        } else {
+            message
         };
         if let (Some(p), Some(t)) = (period, last_sent)
             && t.elapsed() < p
@@ -254,13 +256,19 @@ pub fn import(env: BridgeEnv, spec: ImportPort, link: LinkHandle) {
             }
         };
         let bytes = sample.payload().to_bytes();
-        match wire::decode(&bytes) {
-            Ok(frame) => {
-                let kind = frame.kind;
-                drop(frame);
+        match wire::peek(&bytes) {
+            Ok((kind, payload_len)) => {
                 for_kind!(
                     kind,
-                    import_kind(&ctx, &spec, &link, &samples, &mut offered, &bytes)
+                    import_kind(
+                        &ctx,
+                        &spec,
+                        &link,
+                        &samples,
+                        &mut offered,
+                        &bytes,
+                        payload_len
+                    )
                 );
                 return;
             }
@@ -278,8 +286,9 @@ fn import_kind<M: Message>(
     samples: &Samples,
     offered: &mut Offered,
     first: &[u8],
+    payload_len: usize,
 ) {
-    let elements = first.len() / size_of::<M::Element>().max(1);
+    let elements = payload_len / size_of::<M::Element>().max(1);
     let Some(publisher) = link.retry(|| {
         ctx.publisher::<M>(&spec.port)
             .map(|b| b.initial_len(elements))

@@ -210,13 +210,13 @@ fn u32_at(bytes: &[u8], at: usize) -> Result<usize, WireError> {
         .ok_or_else(|| WireError::Malformed(format!("cut short at byte {at}")))
 }
 
-/// Reads a frame, decompressing its images.
+/// The message kind of a frame and the length of its decoded payload in bytes, from its
+/// prefix alone (nothing is decompressed).
 ///
 /// # Errors
-/// [`WireError::Malformed`] for bytes that are not a frame of this version, or whose
-/// lengths do not add up; [`WireError::Codec`] for an image that does not decode to the size
-/// its header gives.
-pub fn decode(bytes: &[u8]) -> Result<Decoded<'_>, WireError> {
+/// [`WireError::Malformed`] for bytes that are not a frame of this version or of a known
+/// kind.
+pub fn peek(bytes: &[u8]) -> Result<(MessageKind, usize), WireError> {
     if bytes.len() < PREFIX || bytes[..4] != MAGIC {
         return Err(WireError::Malformed("no IOLZ prefix".into()));
     }
@@ -226,11 +226,22 @@ pub fn decode(bytes: &[u8]) -> Result<Decoded<'_>, WireError> {
             bytes[4]
         )));
     }
-    let kind = *MessageKind::ALL
+    let kind = MessageKind::ALL
         .get(bytes[5] as usize)
+        .copied()
         .ok_or_else(|| WireError::Malformed(format!("unknown message kind {}", bytes[5])))?;
+    Ok((kind, u32_at(bytes, 12)?))
+}
+
+/// Reads a frame, decompressing its images.
+///
+/// # Errors
+/// [`WireError::Malformed`] for bytes that are not a frame of this version, or whose
+/// lengths do not add up; [`WireError::Codec`] for an image that does not decode to the size
+/// its header gives.
+pub fn decode(bytes: &[u8]) -> Result<Decoded<'_>, WireError> {
+    let (kind, payload_len) = peek(bytes)?;
     let header_len = u32_at(bytes, 8)?;
-    let payload_len = u32_at(bytes, 12)?;
     let header = bytes
         .get(PREFIX..PREFIX + header_len)
         .ok_or_else(|| WireError::Malformed("header cut short".into()))?;

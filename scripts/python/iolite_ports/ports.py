@@ -52,19 +52,15 @@ class PortError(RuntimeError):
     """A port that cannot be opened, read or written, with the port's name and the reason."""
 
 
-def _wrap(port, what):
-    def decorate(f):
-        def run(*args, **kwargs):
-            try:
-                return f(*args, **kwargs)
-            except PortError:
-                raise
-            except Exception as e:  # iceoryx2 raises its own exception types
-                raise PortError(f"{port}: {what}: {type(e).__name__}: {e}") from e
-
-        return run
-
-    return decorate
+def _opened(port, what, make):
+    """``make()``, with iceoryx2's own exceptions raised as :class:`PortError` naming the
+    port and what was being done."""
+    try:
+        return make()
+    except PortError:
+        raise
+    except Exception as e:  # iceoryx2 raises its own exception types
+        raise PortError(f"{port}: {what}: {type(e).__name__}: {e}") from e
 
 
 def domain_config(name: str):
@@ -126,22 +122,20 @@ class Domain:
             raise PortError(f"{port}: unknown kind {kind!r} (one of {', '.join(KINDS)})")
         header, element, bulky = KINDS[kind]
 
-        @_wrap(port, f"cannot open it as a {kind} port (is it another kind?)")
-        def open_it():
-            return (
-                self.node.service_builder(iox2.ServiceName.new(port))
-                .publish_subscribe(iox2.Slice[element])
-                .user_header(header)
-                .enable_safe_overflow(True)
-                .subscriber_max_buffer_size(4 if bulky else 16)
-                .subscriber_max_borrowed_samples(2)
-                .max_subscribers(8)
-                .max_publishers(2)
-                .history_size(0)
-                .open_or_create()
-            )
-
-        return open_it()
+        return _opened(
+            port,
+            f"cannot open it as a {kind} port (is it another kind?)",
+            lambda: self.node.service_builder(iox2.ServiceName.new(port))
+            .publish_subscribe(iox2.Slice[element])
+            .user_header(header)
+            .enable_safe_overflow(True)
+            .subscriber_max_buffer_size(4 if bulky else 16)
+            .subscriber_max_borrowed_samples(2)
+            .max_subscribers(8)
+            .max_publishers(2)
+            .history_size(0)
+            .open_or_create(),
+        )
 
 
 def _copy(ptr: int, n: int) -> bytes:
@@ -170,9 +164,11 @@ class Reader:
         self._header, self._element, _ = KINDS[kind]
         self._domain = domain
         self._service = domain._stream(port, kind)
-        self._subscriber = _wrap(port, "cannot create a reader")(
-            lambda: self._service.subscriber_builder().buffer_size(depth).create()
-        )()
+        self._subscriber = _opened(
+            port,
+            "cannot create a reader",
+            lambda: self._service.subscriber_builder().buffer_size(depth).create(),
+        )
         self._wake = domain._events(port).listener_builder().create()
 
     def read(self, timeout=None):
@@ -266,12 +262,14 @@ class Writer:
         self.port, self.kind = port, kind
         self._header, self._element, _ = KINDS[kind]
         self._service = domain._stream(port, kind)
-        self._publisher = _wrap(port, "cannot create a writer")(
+        self._publisher = _opened(
+            port,
+            "cannot create a writer",
             lambda: self._service.publisher_builder()
             .initial_max_slice_len(max(1, initial_len))
             .allocation_strategy(iox2.AllocationStrategy.PowerOfTwo)
-            .create()
-        )()
+            .create(),
+        )
         self._wake = domain._events(port).notifier_builder().create()
         self._seq = 0
 
@@ -382,9 +380,11 @@ class RpcClient:
 
     def __init__(self, domain: Domain, port: str):
         self.port = port
-        self._service = _wrap(port, "no such RPC port (is its module running?)")(
-            lambda: _rpc_service(domain, port, create=False)
-        )()
+        self._service = _opened(
+            port,
+            "no such RPC port (is its module running?)",
+            lambda: _rpc_service(domain, port, create=False),
+        )
         if self._service.dynamic_config.number_of_servers == 0:
             raise PortError(f"{port}: nobody serves this RPC port")
         self._client = (
@@ -433,9 +433,9 @@ class RpcServer:
 
     def __init__(self, domain: Domain, port: str):
         self.port = port
-        self._service = _wrap(port, "cannot open the RPC port")(
-            lambda: _rpc_service(domain, port, create=True)
-        )()
+        self._service = _opened(
+            port, "cannot open the RPC port", lambda: _rpc_service(domain, port, create=True)
+        )
         if self._service.dynamic_config.number_of_servers > 0:
             raise PortError(f"{port}: another process already serves this port")
         self._server = (
