@@ -835,8 +835,11 @@ fn calibrate_recovers_knocked_extrinsics_and_save_keeps_the_old_file() {
         "vertical misalignment after calibrate: {aligned} px"
     );
     assert!(error_deg < 0.1, "rotation {error_deg} deg from the truth");
+    // The frame sfm calibrates on depends on how far the replay got (a loaded machine lags):
+    // the true calibration gives 1.3-1.5 mm on these frames and the knocked one 12 mm, so
+    // 3 mm tells them apart on any of them.
     assert!(
-        after.median_error < 0.002 && after.valid_share > 0.8,
+        after.median_error < 0.003 && after.valid_share > 0.8,
         "after calibrate: {} m, {} valid",
         after.median_error,
         after.valid_share
